@@ -1,0 +1,1 @@
+"""The mission-execution service: MAVLink link, mission store and executor, CLI."""

@@ -1,0 +1,147 @@
+"""``auvmission`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from . import logs
+
+__all__ = ["main"]
+
+
+def _home(text: str):
+    from .geodesy import Home
+
+    try:
+        lat, lon, *alt = (float(v) for v in text.split(","))
+        return Home(lat, lon, alt[0] if alt else 0.0)
+    except (ValueError, TypeError) as e:
+        raise argparse.ArgumentTypeError(f"home must be LAT,LON[,ALT]: {e}") from None
+
+
+def _window(text: str) -> int:
+    try:
+        w = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"window must be an integer, got {text!r}") from None
+    if w < 4:
+        raise argparse.ArgumentTypeError(f"window must be >= 4, got {w}")
+    return w
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def sample_path(path, step: float) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = path.sigma_range
+    sigma = np.append(np.arange(lo, hi, step), hi)
+    return sigma, path.evaluate(sigma, 3)
+
+
+def write_path_csv(filename, sigma: np.ndarray, d: np.ndarray) -> None:
+    cols = ["sigma"] + [f"{p}{a}" for p in ("", "d", "dd", "ddd") for a in ("x", "y", "z")]
+    data = np.column_stack([sigma, d[0], d[1], d[2], d[3]])
+    np.savetxt(filename, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+
+
+def _plan_and_report(waypoints: np.ndarray, kind: str, window: int, out: FsPath, plot: FsPath | None,
+                     step: float, title: str, global_sigma: bool = False) -> int:
+    from ..planner import StreamingPlanner
+
+    planner = StreamingPlanner(kind, window, global_sigma=global_sigma)
+    for q in waypoints:
+        planner.push(q)
+    planner.finish()
+    sigma, d = sample_path(planner.path, step)
+    write_path_csv(out, sigma, d)
+    err = np.abs(planner.path.evaluate(np.arange(len(waypoints)) + planner.path.sigma_range[0])[0] - waypoints).max()
+    logs.event("planned", kind=kind, window=window, waypoints=len(waypoints), segments=planner.path.n_segments,
+               sigma_end=planner.path.sigma_range[1], max_waypoint_error_m=float(err), csv=str(out))
+    if plot is not None:
+        from .plots import have_matplotlib, plot_path
+
+        if not have_matplotlib():
+            logs.event("plot_skipped", reason="matplotlib not installed (pip install 'auvmission[plot]')")
+        else:
+            plot_path(plot, waypoints, d[0], title)
+            logs.event("plot_written", file=str(plot))
+    return 0
+
+
+def cmd_plan(args) -> int:
+    from ..planner import PlannerError
+    from .missionfile import MissionFileError, read_mission
+    from .mission import MissionError
+
+    try:
+        mission = read_mission(args.mission, args.home)
+        wps = np.array([w.ned for w in mission.waypoints()], dtype=float)
+        out = args.output or FsPath(FsPath(args.mission).stem + "-path.csv")
+        return _plan_and_report(wps, args.kind, args.window, out, args.plot, args.step,
+                                f"{args.mission} ({args.kind}, W={args.window})", args.global_sigma)
+    except (MissionFileError, MissionError, PlannerError, OSError) as e:
+        print(f"auvmission plan: error: {e}", file=sys.stderr)
+        return 2
+
+
+def cmd_demo(args) -> int:
+    from ..planner import table_7_1
+
+    out = FsPath(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    wps = table_7_1()
+    rc = _plan_and_report(wps, "bspline", 7, out / "table-7.1-path.csv", out / "table-7.1-path.png", 0.02,
+                          "Table 7.1 way-points, cubic B-spline window W=7")
+    from ..planner import plan
+
+    p = plan(wps, "bspline", 7)
+    xyz = p.evaluate(np.linspace(0, 75, 20001), 0)[0]
+    r = np.hypot(xyz[:, 0], xyz[:, 1])
+    logs.event("demo_summary", radius_min_m=float(r.min()), radius_max_m=float(r.max()), out_dir=str(out))
+    return rc
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="auvmission",
+        description="MAVLink mission-execution service for underactuated AUVs: on-line path planning "
+        "(cubic B-spline / quintic sliding window) and robust adaptive path following.")
+    ap.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("plan", help="plan a mission file (QGC WPL 110 or CSV) into a sampled C2 path",
+                       description="Plan a mission file into a sampled path: CSV columns sigma, x, y, z and their "
+                       "first three sigma-derivatives (local NED metres).")
+    p.add_argument("mission", help="QGC WPL 110 file or CSV of x,y,z NED metres")
+    p.add_argument("--kind", choices=["bspline", "quintic"], default="bspline", help="segment type (default bspline)")
+    p.add_argument("--window", type=_window, default=4, help="way-points per planning window, >= 4 (default 4)")
+    p.add_argument("--home", type=_home, help="origin LAT,LON[,ALT] for geodetic items (default: WPL item 0)")
+    p.add_argument("--step", type=_positive, default=0.05, help="sigma sampling step of the output (default 0.05)")
+    p.add_argument("-o", "--output", type=FsPath, help="output CSV (default MISSION-path.csv)")
+    p.add_argument("--plot", type=FsPath, help="also save an XY/3D figure (needs the plot extra)")
+    p.add_argument("--global-sigma", action="store_true",
+                   help="quintic only: solve in absolute sigma as printed in the dissertation (ill-conditioned)")
+    p.set_defaults(func=cmd_plan)
+
+    d = sub.add_parser("demo", help="plan the chapter-7 spiral (Table 7.1) and write CSV and figure")
+    d.add_argument("--out-dir", default="runs/demo", help="output directory (default runs/demo)")
+    d.set_defaults(func=cmd_demo)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    logs.setup(args.log_level)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

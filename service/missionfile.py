@@ -1,0 +1,142 @@
+"""Mission files: QGC WPL 110 text (MAVProxy/QGroundControl) and CSV of local NED metres.
+
+WPL: header ``QGC WPL 110``, then one TAB-separated line per item:
+``seq current frame command p1 p2 p3 p4 x y z autocontinue``. Item 0 in
+MAV_FRAME_GLOBAL is the home row (the ArduPilot convention, which MAVProxy
+and QGroundControl follow when they write WPL files): it becomes the origin
+unless a home is given, and it is not a way-point.
+
+CSV: ``x,y,z[,speed]`` per line in local NED metres (z = depth >= 0); an
+optional header row and ``#`` comments are allowed.
+
+Every malformed line raises MissionFileError naming the line and the problem.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+from pymavlink.dialects.v20 import common as mav
+
+from .geodesy import Home
+from .mission import MissionError, MissionItem, Waypoint, to_waypoints, validate_item
+
+__all__ = ["MissionFileError", "Mission", "read_wpl", "read_csv", "read_mission", "write_wpl"]
+
+
+class MissionFileError(ValueError):
+    def __init__(self, path, line: int, message: str):
+        super().__init__(f"{path}:{line}: {message}")
+        self.line = line
+
+
+@dataclass
+class Mission:
+    items: list[MissionItem]
+    home: Home | None
+
+    def waypoints(self) -> list[Waypoint]:
+        return to_waypoints(self.items, self.home)
+
+
+def _number(tok: str, what: str, path, ln: int) -> float:
+    try:
+        v = float(tok)
+    except ValueError:
+        raise MissionFileError(path, ln, f"{what} {tok!r} is not a number") from None
+    return v
+
+
+def read_wpl(path, home: Home | None = None) -> Mission:
+    text = FsPath(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    if not text or not text[0].strip().startswith("QGC WPL 110"):
+        raise MissionFileError(path, 1, "missing 'QGC WPL 110' header")
+    items: list[MissionItem] = []
+    file_home = None
+    for ln, line in enumerate(text[1:], start=2):
+        if not line.strip():
+            continue
+        tok = line.strip().split("\t") if "\t" in line else line.split()
+        if len(tok) != 12:
+            raise MissionFileError(path, ln, f"expected 12 fields, got {len(tok)}")
+        try:
+            seq, cur, frame, cmd = (int(t) for t in tok[:4])
+        except ValueError:
+            raise MissionFileError(path, ln, "seq/current/frame/command must be integers") from None
+        p = [_number(t, f"field {i + 5}", path, ln) for i, t in enumerate(tok[4:11])]
+        auto = _number(tok[11], "autocontinue", path, ln)
+        expect = len(items) + (file_home is not None)
+        if seq != expect:
+            raise MissionFileError(path, ln, f"sequence number {seq}, expected {expect}")
+        if seq == 0 and frame == mav.MAV_FRAME_GLOBAL and cmd == mav.MAV_CMD_NAV_WAYPOINT:
+            if not all(math.isfinite(v) for v in p[4:7]):
+                raise MissionFileError(path, ln, "home row has non-finite coordinates")
+            try:
+                file_home = Home(p[4], p[5], p[6])
+            except ValueError as e:
+                raise MissionFileError(path, ln, f"home row: {e}") from None
+            continue
+        item = MissionItem(seq - (file_home is not None), frame, cmd, *p, current=cur, autocontinue=int(auto))
+        try:
+            validate_item(item)
+        except MissionError as e:
+            raise MissionFileError(path, ln, str(e)) from None
+        items.append(item)
+    return Mission(items, home or file_home)
+
+
+def read_csv(path) -> Mission:
+    items: list[MissionItem] = []
+    for ln, raw in enumerate(FsPath(path).read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        tok = [t.strip() for t in line.split(",")]
+        if not items and tok[0].lower() in ("x", "north", "x_m"):
+            continue  # header
+        if len(tok) not in (3, 4):
+            raise MissionFileError(path, ln, f"expected x,y,z[,speed], got {len(tok)} fields")
+        x, y, z = (_number(t, n, path, ln) for t, n in zip(tok, "xyz"))
+        new = []
+        if len(tok) == 4:
+            sp = _number(tok[3], "speed", path, ln)
+            new.append(MissionItem(len(items), mav.MAV_FRAME_MISSION, mav.MAV_CMD_DO_CHANGE_SPEED, 0, sp))
+        new.append(MissionItem(len(items) + len(new), mav.MAV_FRAME_LOCAL_NED, mav.MAV_CMD_NAV_WAYPOINT, x=x, y=y, z=z))
+        try:
+            for it in new:
+                validate_item(it)
+        except MissionError as e:
+            raise MissionFileError(path, ln, str(e)) from None
+        items += new
+    if not items:
+        raise MissionFileError(path, 1, "no way-points")
+    return Mission(items, None)
+
+
+def read_mission(path, home: Home | None = None) -> Mission:
+    """Read a WPL or CSV mission, chosen by content (WPL header) then extension."""
+    p = FsPath(path)
+    with p.open("rb") as f:
+        head = f.read(16)
+    if head.startswith(b"QGC WPL"):
+        return read_wpl(p, home)
+    if p.suffix.lower() in (".csv", ".txt"):
+        return read_csv(p)
+    raise MissionFileError(path, 1, "unknown mission format (expected 'QGC WPL 110' or .csv)")
+
+
+def write_wpl(path, mission: Mission) -> None:
+    """Write a WPL 110 file (home row first when a home is known)."""
+    lines = ["QGC WPL 110"]
+    off = 0
+    if mission.home is not None:
+        h = mission.home
+        lines.append(f"0\t1\t0\t16\t0\t0\t0\t0\t{h.lat:.8f}\t{h.lon:.8f}\t{h.alt:.3f}\t1")
+        off = 1
+    for it in mission.items:
+        lines.append("\t".join(str(v) for v in (it.seq + off, it.current, it.frame, it.command)) + "\t"
+                     + "\t".join(repr(float(v)) for v in (it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z))
+                     + f"\t{it.autocontinue}")
+    FsPath(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
