@@ -90,7 +90,7 @@ class Path:
     def append(self, seg: Segment) -> None:
         if seg.coeffs.shape[1:] != (self.degree + 1, 3):
             raise ValueError(f"segment degree {seg.coeffs.shape[1] - 1} != path degree {self.degree}")
-        if self._n and not np.isclose(seg.breaks[0], self._breaks[self._n], rtol=0, atol=1e-12):
+        if self._n and abs(seg.breaks[0] - self._break_list[-1]) > 1e-9:
             raise ValueError(f"segment {seg.index} starts at sigma={seg.breaks[0]}, path ends at {self._breaks[self._n]}")
         p = len(seg.coeffs)
         need = self._n + p
@@ -106,7 +106,7 @@ class Path:
             self._break_list.append(float(seg.breaks[0]))
         self._coeffs[self._n : need] = seg.coeffs
         self._breaks[self._n + 1 : need + 1] = seg.breaks[1:]
-        self._break_list.extend(float(b) for b in seg.breaks[1:])
+        self._break_list.extend(seg.breaks[1:].tolist())
         self._seg_start_piece.append(self._n)
         self._n = need
         self._nseg += 1

@@ -138,6 +138,27 @@ class _Scheme:
     def to_segment(self, c: np.ndarray, index: int, sigma0: float) -> Segment:
         raise NotImplementedError
 
+    def end_rows(self) -> np.ndarray:
+        """Rows giving (p', p'') at a segment's end from its coefficients."""
+        return np.array([self.row(1.0, 1), self.row(1.0, 2)])
+
+    @lru_cache(maxsize=None)
+    def first_segment_ops(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Precomputed maps z -> Taylor pieces of the first segment, and z -> its end (v, a)."""
+        first = self.operator(n)[: self.ncoef]
+        pieces = self.piece_matrix().reshape(-1, self.ncoef) @ first
+        return pieces, self.end_rows() @ first
+
+    def piece_matrix(self) -> np.ndarray:
+        """(pieces, degree+1, ncoef): segment coefficients -> Taylor pieces."""
+        raise NotImplementedError
+
+    def first_segment(self, z: np.ndarray, n: int, sigma_j: float, index: int) -> tuple[Segment, np.ndarray]:
+        """The committed first segment of a window and its end (v, a): two small products."""
+        pieces, state = self.first_segment_ops(n)
+        npieces = len(self.breaks_local) - 1
+        return Segment(index, sigma_j + self.breaks_local, (pieces @ z).reshape(npieces, self.degree + 1, 3)), state @ z
+
 
 class BSplineScheme(_Scheme):
     name = "bspline"
@@ -150,16 +171,19 @@ class BSplineScheme(_Scheme):
         [[_bspline_row(s0, k) / factorial(k) for k in range(4)] for s0 in (0.0, 0.5)]
     )  # (2 pieces, 4 orders, 5 basis)
 
+    breaks_local = np.array([0.0, 0.5, 1.0])
+
     def row(self, s, d):
         return _bspline_row(s, d)
+
+    def piece_matrix(self):
+        return self._TO_PIECES
 
     def interior_rows(self):
         return [("cont", 1), ("cont", 2), ("zero", 3)]
 
     def to_segment(self, c, index, sigma0):
-        coeffs = self._TO_PIECES @ c  # (2, 4, 3)
-        # piece Taylor coefficients are per unit s; sigma spacing is 1 so they carry over
-        return Segment(index, np.array([sigma0, sigma0 + 0.5, sigma0 + 1.0]), coeffs)
+        return Segment(index, sigma0 + self.breaks_local, self._TO_PIECES @ c)
 
 
 class QuinticScheme(_Scheme):
@@ -168,8 +192,13 @@ class QuinticScheme(_Scheme):
     degree = 5
     end_orders = (1, 2)
 
+    breaks_local = np.array([0.0, 1.0])
+
     def row(self, s, d):
         return _monomial_row(s, d)
+
+    def piece_matrix(self):
+        return np.eye(6)[None]
 
     def interior_rows(self):
         return [("cont", 1), ("cont", 2), ("cont", 3), ("cont", 4)]
@@ -195,9 +224,19 @@ class GlobalQuintic(QuinticScheme):
     def condition_number(self, n, sigma_j=0.0):
         return float(np.linalg.cond(self.system_global(n, sigma_j)[0]))
 
+    def first_segment(self, z, n, sigma_j, index):
+        seg = self.solve(z, n, 1, sigma_j, index)[0]
+        return seg, seg.end_state()[1:]
+
     def solve(self, z, n, nseg, sigma_j, index0):
         Ag, S = self.system_global(n, sigma_j)
-        c = np.linalg.solve(Ag, S @ z)
+        try:
+            c = np.linalg.solve(Ag, S @ z)
+        except np.linalg.LinAlgError:
+            from .window import PlannerError
+
+            raise PlannerError(f"global-sigma window at sigma={sigma_j:g} is numerically singular "
+                               f"(cond={np.linalg.cond(Ag):.2e}); use local coordinates", index0 + n - 1) from None
         segs = []
         for i in range(nseg):
             g = c[i * 6 : (i + 1) * 6]  # global monomial coefficients

@@ -95,8 +95,13 @@ class StreamingPlanner:
             self._state = np.vstack([v0, self._a0])
         if len(self._buf) < self.window:
             return []
-        seg = self.scheme.solve(self._z(self._buf), self.window, 1, self._sigma, self._count - self.window)[0]
-        self._commit(seg)
+        z = self._z(self._buf)
+        seg, end = self.scheme.first_segment(z, self.window, self._sigma, self._count - self.window)
+        self.path.append(seg)
+        self._last_window = (self._sigma, z)
+        self._buf.popleft()
+        self._sigma += 1.0
+        self._state = end
         return [seg]
 
     def extend(self, qs) -> list[Segment]:
@@ -104,14 +109,6 @@ class StreamingPlanner:
         for q in qs:
             out += self.push(q)
         return out
-
-    def _commit(self, seg: Segment) -> None:
-        self.path.append(seg)
-        self._window_start = (self._sigma, self._state, tuple(self._buf))
-        end = seg.end_state()
-        self._buf.popleft()
-        self._sigma += 1.0
-        self._state = end[1:]
 
     def finish(self) -> list[Segment]:
         """Commit the tail: all remaining segments of the last window."""
@@ -125,9 +122,8 @@ class StreamingPlanner:
             return []
         if self._count >= self.window:
             # the last full window already committed its first segment; commit the rest of it
-            sigma_j, state, pts = self._window_start
-            self._state = state
-            segs = self.scheme.solve(self._z(pts), self.window, self.window - 1, sigma_j, self._count - self.window)[1:]
+            sigma_j, z = self._last_window
+            segs = self.scheme.solve(z, self.window, self.window - 1, sigma_j, self._count - self.window)[1:]
         else:
             n = len(self._buf)
             segs = self.scheme.solve(self._z(self._buf), n, n - 1, self._sigma, 0)
