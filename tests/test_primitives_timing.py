@@ -61,11 +61,12 @@ def test_spiral_7_1():
 
 
 def test_sigma_rate_and_integration_give_arc_length_speed():
-    q = line([0, 0, 0], [90, 0, 0], 10)  # 10 m per sigma unit
-    path = plan(q, "bspline", 4, v0=q[1] - q[0])
-    assert np.allclose(sigma_rate(path, [0.5, 2.5], 2.0), 0.2)
-    t, s = integrate_sigma(path, 2.0, 20.0, dt=0.5)
-    inner = s < 5  # straight part: sigma = 0.2 t exactly
+    # 10 m per sigma unit; W = 10 keeps the end effect below 1e-9 before the last window
+    q = line([0, 0, 0], [290, 0, 0], 30)
+    path = plan(q, "bspline", 10)
+    assert np.allclose(sigma_rate(path, [0.5, 12.5], 2.0), 0.2, rtol=1e-8)
+    t, s = integrate_sigma(path, 2.0, 80.0, dt=0.5)
+    inner = s < 20
     assert np.allclose(s[inner], 0.2 * t[inner], atol=1e-7)
     # speed profile: distance travelled equals the integral of u0
     t2, s2 = integrate_sigma(path, lambda t, s: 1.0 + 0.1 * t, 10.0, dt=0.1)
