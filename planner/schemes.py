@@ -143,21 +143,28 @@ class _Scheme:
         return np.array([self.row(1.0, 1), self.row(1.0, 2)])
 
     @lru_cache(maxsize=None)
-    def first_segment_ops(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Precomputed maps z -> Taylor pieces of the first segment, and z -> its end (v, a)."""
+    def first_segment_op(self, n: int) -> np.ndarray:
+        """One precomputed map z -> (Taylor pieces of the first segment; its end v, a)."""
         first = self.operator(n)[: self.ncoef]
         pieces = self.piece_matrix().reshape(-1, self.ncoef) @ first
-        return pieces, self.end_rows() @ first
+        return np.vstack([pieces, self.end_rows() @ first])
 
     def piece_matrix(self) -> np.ndarray:
         """(pieces, degree+1, ncoef): segment coefficients -> Taylor pieces."""
         raise NotImplementedError
 
-    def first_segment(self, z: np.ndarray, n: int, sigma_j: float, index: int) -> tuple[Segment, np.ndarray]:
-        """The committed first segment of a window and its end (v, a): two small products."""
-        pieces, state = self.first_segment_ops(n)
-        npieces = len(self.breaks_local) - 1
-        return Segment(index, sigma_j + self.breaks_local, (pieces @ z).reshape(npieces, self.degree + 1, 3)), state @ z
+    def first_segment_fn(self, n: int):
+        """f(z, sigma_j, index) -> (first segment, its end (v, a)) for windows of n points.
+
+        One small matrix product with the precomputed operator per call."""
+        op = self.first_segment_op(n)
+        shape = (len(self.breaks_local) - 1, self.degree + 1, 3)
+
+        def first_segment(z, sigma_j, index):
+            out = op @ z
+            return Segment(index, sigma_j, out[:-2].reshape(shape)), out[-2:]
+
+        return first_segment
 
 
 class BSplineScheme(_Scheme):
@@ -183,7 +190,7 @@ class BSplineScheme(_Scheme):
         return [("cont", 1), ("cont", 2), ("zero", 3)]
 
     def to_segment(self, c, index, sigma0):
-        return Segment(index, sigma0 + self.breaks_local, self._TO_PIECES @ c)
+        return Segment(index, sigma0, self._TO_PIECES @ c)
 
 
 class QuinticScheme(_Scheme):
@@ -204,7 +211,7 @@ class QuinticScheme(_Scheme):
         return [("cont", 1), ("cont", 2), ("cont", 3), ("cont", 4)]
 
     def to_segment(self, c, index, sigma0):
-        return Segment(index, np.array([sigma0, sigma0 + 1.0]), c[None, :, :].copy())
+        return Segment(index, sigma0, c[None, :, :].copy())
 
 
 class GlobalQuintic(QuinticScheme):
@@ -224,9 +231,12 @@ class GlobalQuintic(QuinticScheme):
     def condition_number(self, n, sigma_j=0.0):
         return float(np.linalg.cond(self.system_global(n, sigma_j)[0]))
 
-    def first_segment(self, z, n, sigma_j, index):
-        seg = self.solve(z, n, 1, sigma_j, index)[0]
-        return seg, seg.end_state()[1:]
+    def first_segment_fn(self, n):
+        def first_segment(z, sigma_j, index):
+            seg = self.solve(z, n, 1, sigma_j, index)[0]
+            return seg, seg.end_state()[1:]
+
+        return first_segment
 
     def solve(self, z, n, nseg, sigma_j, index0):
         Ag, S = self.system_global(n, sigma_j)
@@ -242,7 +252,7 @@ class GlobalQuintic(QuinticScheme):
             g = c[i * 6 : (i + 1) * 6]  # global monomial coefficients
             s0 = sigma_j + i
             taylor = np.array([_monomial_row(s0, k) @ g / factorial(k) for k in range(6)])
-            segs.append(Segment(index0 + i, np.array([s0, s0 + 1.0]), taylor[None]))
+            segs.append(Segment(index0 + i, s0, taylor[None]))
         return segs
 
 

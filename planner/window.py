@@ -10,7 +10,7 @@ systems are square for any n >= 2); a single way-point gives a one-point path.
 
 from __future__ import annotations
 
-from collections import deque
+from math import dist, isfinite
 
 import numpy as np
 
@@ -51,11 +51,18 @@ class StreamingPlanner:
         self._v0 = None if v0 is None else self._vector(v0, "start velocity")
         self._a0 = np.zeros(3) if a0 is None else self._vector(a0, "start acceleration")
         self.path = Path(self.scheme.degree)
-        self._buf: deque[np.ndarray] = deque()
+        W = self.window
+        # window inputs z: rows 0..W-1 the buffered way-points, row W the start
+        # velocity, row W+1 the start acceleration (double-buffered: no per-push allocation)
+        self._z = np.zeros((W + 2, 3))
+        self._zprev = np.zeros((W + 2, 3))
+        self._first_segment = self.scheme.first_segment_fn(W)
+        self._nbuf = 0
         self._count = 0  # way-points pushed
+        self._last: tuple[float, float, float] | None = None
         self._sigma = float(sigma0)  # sigma of the first buffered way-point
-        self._state: np.ndarray | None = None  # (v, a) at the first buffered way-point
-        self._first: Segment | None = None  # last committed first-segment, window solved at W
+        self._have_state = False
+        self._have_window = False  # a full window was solved (its z is in _zprev)
         self.finished = False
 
     @staticmethod
@@ -73,35 +80,39 @@ class StreamingPlanner:
         """Condition number of the current window's system matrix."""
         return self.scheme.condition_number(self.window, self._sigma)
 
-    def _z(self, pts) -> np.ndarray:
-        return np.vstack([*pts, self._state])
-
     def push(self, q) -> list[Segment]:
         """Add a way-point (x, y, z NED metres); return the segments it committed."""
         if self.finished:
             raise PlannerError("planner is finished; no more way-points accepted", self._count)
         try:
-            q = np.asarray(q, dtype=float).reshape(3)
+            x, y, zc = q
+            p = (float(x), float(y), float(zc))
         except (TypeError, ValueError):
             raise PlannerError(f"expected 3 coordinates, got {q!r}", self._count) from None
-        if not np.all(np.isfinite(q)):
-            raise PlannerError(f"coordinates must be finite, got {q.tolist()}", self._count)
-        if self._buf and np.linalg.norm(q - self._buf[-1]) < self.min_spacing:
+        if not (isfinite(p[0]) and isfinite(p[1]) and isfinite(p[2])):
+            raise PlannerError(f"coordinates must be finite, got {list(p)}", self._count)
+        if self._last is not None and dist(p, self._last) < self.min_spacing:
             raise PlannerError(f"duplicates way-point {self._count - 1} (zero-length segment)", self._count)
-        self._buf.append(q)
+        W, z = self.window, self._z
+        z[self._nbuf] = p
+        self._nbuf += 1
         self._count += 1
-        if self._state is None and len(self._buf) == 2:
-            v0 = self._buf[1] - self._buf[0] if self._v0 is None else self._v0
-            self._state = np.vstack([v0, self._a0])
-        if len(self._buf) < self.window:
+        self._last = p
+        if not self._have_state and self._nbuf == 2:
+            z[W] = z[1] - z[0] if self._v0 is None else self._v0
+            z[W + 1] = self._a0
+            self._have_state = True
+        if self._nbuf < W:
             return []
-        z = self._z(self._buf)
-        seg, end = self.scheme.first_segment(z, self.window, self._sigma, self._count - self.window)
+        seg, end = self._first_segment(z, self._sigma, self._count - W)
         self.path.append(seg)
-        self._last_window = (self._sigma, z)
-        self._buf.popleft()
+        # shift the window by one way-point; the next starts at the committed end state
+        self._zprev, self._z = z, self._zprev
+        self._z[: W - 1] = z[1:W]
+        self._z[W:] = end
+        self._have_window = True
+        self._nbuf = W - 1
         self._sigma += 1.0
-        self._state = end
         return [seg]
 
     def extend(self, qs) -> list[Segment]:
@@ -118,18 +129,19 @@ class StreamingPlanner:
         if self._count == 0:
             raise PlannerError("mission has no way-points")
         if self._count == 1:
-            self.path.set_single_point(self._buf[0], self._sigma)
+            self.path.set_single_point(self._z[0], self._sigma)
             return []
-        if self._count >= self.window:
+        if self._have_window:
             # the last full window already committed its first segment; commit the rest of it
-            sigma_j, z = self._last_window
-            segs = self.scheme.solve(z, self.window, self.window - 1, sigma_j, self._count - self.window)[1:]
+            segs = self.scheme.solve(self._zprev, self.window, self.window - 1, self._sigma - 1.0,
+                                     self._count - self.window)[1:]
         else:
-            n = len(self._buf)
-            segs = self.scheme.solve(self._z(self._buf), n, n - 1, self._sigma, 0)
+            n = self._nbuf
+            z = np.vstack([self._z[:n], self._z[self.window :]])
+            segs = self.scheme.solve(z, n, n - 1, self._sigma, 0)
         for s in segs:
             self.path.append(s)
-        self._buf.clear()
+        self._nbuf = 0
         return segs
 
 

@@ -1,0 +1,141 @@
+"""Mission files (WPL 110, CSV), geodetic conversion, and the `plan` CLI."""
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from auvmission.service.cli import main
+from auvmission.service.geodesy import Home, geodetic_to_ned, ned_to_geodetic
+from auvmission.service.missionfile import MissionFileError, read_csv, read_mission, read_wpl, write_wpl
+
+HOME = Home(47.3977, 8.5456, 488.0)
+
+
+def wpl(rows, header="QGC WPL 110"):
+    return header + "\n" + "\n".join("\t".join(str(v) for v in r) for r in rows) + "\n"
+
+
+def exact_ned(home: Home, lat, lon, alt):
+    """Exact geodetic -> local tangent plane via ECEF (WGS-84); down from altitude."""
+    a, e2 = 6378137.0, 6.69437999014e-3
+
+    def ecef(la, lo, h):
+        la, lo = math.radians(la), math.radians(lo)
+        n = a / math.sqrt(1 - e2 * math.sin(la) ** 2)
+        return np.array([(n + h) * math.cos(la) * math.cos(lo), (n + h) * math.cos(la) * math.sin(lo),
+                         (n * (1 - e2) + h) * math.sin(la)])
+
+    d = ecef(lat, lon, home.alt) - ecef(home.lat, home.lon, home.alt)
+    la, lo = math.radians(home.lat), math.radians(home.lon)
+    north = -math.sin(la) * math.cos(lo) * d[0] - math.sin(la) * math.sin(lo) * d[1] + math.cos(la) * d[2]
+    east = -math.sin(lo) * d[0] + math.cos(lo) * d[1]
+    return north, east
+
+
+@pytest.mark.parametrize("dist", [100.0, 1000.0, 3000.0])
+@pytest.mark.parametrize("bearing", [0.0, 0.8, 2.4, 4.0])
+def test_flat_earth_error_within_the_stated_bound(dist, bearing):
+    n0, e0 = dist * math.cos(bearing), dist * math.sin(bearing)
+    lat, lon, alt = ned_to_geodetic(HOME, n0, e0, 10.0)
+    x, y, z = geodetic_to_ned(HOME, lat, lon, alt)
+    assert (x, y, z) == pytest.approx((n0, e0, 10.0), abs=1e-6)  # round trip
+    ne, ee = exact_ned(HOME, lat, lon, alt)
+    bound = dist**2 * math.tan(math.radians(abs(HOME.lat))) / 6.37e6 + dist**3 / 6.37e6**2
+    assert math.hypot(x - ne, y - ee) <= bound
+
+
+def test_wpl_with_home_row_relative_and_local_items(tmp_path):
+    f = tmp_path / "m.waypoints"
+    lat, lon, _ = ned_to_geodetic(HOME, 100.0, 50.0, 0.0)
+    f.write_text(wpl([
+        [0, 1, 0, 16, 0, 0, 0, 0, HOME.lat, HOME.lon, HOME.alt, 1],
+        [1, 0, 3, 16, 0, 2.0, 0, 0, lat, lon, -5.0, 1],
+        [2, 0, 2, 178, 1, 0.8, -1, 0, 0, 0, 0, 1],
+        [3, 0, 1, 16, 0, 0, 0, 0, 10.0, 20.0, 7.5, 1],
+        [4, 0, 0, 16, 0, 0, 0, 0, lat, lon, HOME.alt - 3.0, 1],
+    ]))
+    m = read_wpl(f)
+    assert m.home == HOME
+    wps = m.waypoints()
+    assert [w.seq for w in wps] == [0, 2, 3]
+    assert wps[0].ned == pytest.approx((100.0, 50.0, 5.0), abs=1e-6)
+    assert wps[0].acceptance_radius == 2.0
+    assert wps[1].ned == (10.0, 20.0, 7.5) and wps[1].speed == 0.8
+    assert wps[2].ned == pytest.approx((100.0, 50.0, 3.0), abs=1e-6)
+    # write and read back: same items
+    g = tmp_path / "back.waypoints"
+    write_wpl(g, m)
+    m2 = read_wpl(g)
+    assert m2.items == m.items and m2.home == m.home
+
+
+@pytest.mark.parametrize("row,line,msg", [
+    ([1, 0, 3, 16, 0, 0, 0, 0, 95.1, 8.5, -1, 1], 3, "latitude 95.1 out of range"),
+    ([1, 0, 3, 16, 0, 0, 0, 0, 47.0, 181.0, -1, 1], 3, "longitude 181.0"),
+    ([1, 0, 3, 16, 0, 0, 0, 0, 47.0, 8.5, 4.0, 1], 3, "above the surface"),
+    ([1, 0, 3, 16, 0, 0, 0, 0, "nan", 8.5, -1, 1], 3, "latitude nan"),
+    ([1, 0, 3, 16, 0, 0, 0, 0, 47.0, 8.5, 1], 3, "expected 12 fields, got 11"),
+    ([1, 0, 3, 16, 0, "x", 0, 0, 47.0, 8.5, -1, 1], 3, "'x' is not a number"),
+    ([1, 0, 3, 21, 0, 0, 0, 0, 47.0, 8.5, -1, 1], 3, "command 21 is not supported"),
+    ([1, 0, 11, 16, 0, 0, 0, 0, 47.0, 8.5, -1, 1], 3, "frame 11 is not supported"),
+    ([5, 0, 3, 16, 0, 0, 0, 0, 47.0, 8.5, -1, 1], 3, "sequence number 5, expected 1"),
+])
+def test_malformed_wpl_lines_name_line_and_problem(tmp_path, row, line, msg):
+    f = tmp_path / "bad.waypoints"
+    f.write_text(wpl([[0, 1, 0, 16, 0, 0, 0, 0, HOME.lat, HOME.lon, HOME.alt, 1], row]))
+    with pytest.raises(MissionFileError, match=msg) as e:
+        read_wpl(f)
+    assert e.value.line == line and f"bad.waypoints:{line}:" in str(e.value)
+
+
+def test_wpl_header_required(tmp_path):
+    f = tmp_path / "m.waypoints"
+    f.write_text("QGC WPL 100\n")
+    with pytest.raises(MissionFileError, match="header"):
+        read_wpl(f)
+
+
+def test_global_items_without_home_are_refused(tmp_path):
+    f = tmp_path / "m.waypoints"
+    f.write_text(wpl([[0, 0, 3, 16, 0, 0, 0, 0, 47.0, 8.5, -1, 1]]))
+    with pytest.raises(ValueError, match="home"):
+        read_wpl(f).waypoints()
+    assert read_wpl(f, Home(47.0, 8.5)).waypoints()[0].ned == pytest.approx((0, 0, 1))
+
+
+def test_csv(tmp_path):
+    f = tmp_path / "m.csv"
+    f.write_text("x,y,z\n# comment\n0,0,1\n10,0,2,0.7\n20,5,3\n")
+    wps = read_csv(f).waypoints()
+    assert [w.ned for w in wps] == [(0, 0, 1), (10, 0, 2), (20, 5, 3)]
+    assert wps[1].speed == 0.7
+    for text, msg in [("0,0\n", "expected x,y,z"), ("0,0,-1\n", "above the surface"), ("0,a,1\n", "'a'"),
+                      ("0,0,inf\n", "not finite"), ("", "no way-points")]:
+        f.write_text(text)
+        with pytest.raises(MissionFileError, match=msg):
+            read_mission(f)
+
+
+def test_plan_cli_writes_path_csv_and_plot(tmp_path):
+    from auvmission.planner import table_7_1
+
+    f = tmp_path / "t71.csv"
+    np.savetxt(f, table_7_1(), delimiter=",", header="x,y,z", comments="")
+    out, fig = tmp_path / "path.csv", tmp_path / "path.png"
+    assert main(["plan", str(f), "--window", "7", "-o", str(out), "--plot", str(fig), "--step", "0.5"]) == 0
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape == (151, 13)
+    on_wp = data[::2]
+    assert np.abs(on_wp[:, 1:4] - table_7_1()).max() < 1e-8  # CSV has 10 significant digits
+    assert fig.stat().st_size > 10_000
+
+
+def test_plan_cli_reports_errors_without_traceback(tmp_path, capsys):
+    f = tmp_path / "dup.csv"
+    f.write_text("0,0,1\n0,0,1\n")
+    assert main(["plan", str(f)]) == 2
+    assert "way-point 1: duplicates way-point 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["plan", str(f), "--window", "3"])
