@@ -1,0 +1,111 @@
+"""Fast evaluator of the model (3.49), generated from the parameters.
+
+The equations are those of ``model.py`` (same symbols, same order); the
+constant matrices M_RB, M_A, D_l, M^-1 and the restoring constants are folded
+in and their zero entries dropped, so the symmetric torpedo of Remarks
+3.2.1-3.2.5 gets the closed form automatically while a preset with CG offset
+or full added mass keeps every term. M^-1 is computed once from a Cholesky
+factorisation of the constant M (an explicit precomputed solve).
+
+The generated function works on Python floats (math.cos) for the single-
+vehicle step, where small-array numpy overhead would dominate, and on numpy
+arrays (np.cos) for the batch path: one source, two namespaces.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+
+from .params import VehicleParams
+
+__all__ = ["make_rhs", "rhs_source"]
+
+STATE = ["x", "y", "z", "phi", "th", "psi", "u", "v", "w", "p", "q", "r"]
+FORCE = ["X", "Y", "Z", "K", "M", "N"]
+
+
+def _term(c: float, expr: str) -> str | None:
+    if c == 0:
+        return None
+    if c == 1:
+        return f"+ {expr}"
+    if c == -1:
+        return f"- {expr}"
+    return f"+ {c!r} * {expr}" if c > 0 else f"- {-c!r} * {expr}"
+
+
+def _sum(terms) -> str:
+    t = [s for s in terms if s]
+    if not t:
+        return "0.0"
+    out = " ".join(t)
+    return out[2:] if out.startswith("+ ") else "-" + out[2:]
+
+
+def _lin(row, names) -> str:
+    return _sum(_term(float(c), n) for c, n in zip(row, names))
+
+
+def rhs_source(params: VehicleParams, with_current: bool) -> str:
+    M_RB, M_A, D_l, dq = params.M_RB, params.M_A, params.D_l, params.d_quad
+    Minv = scipy.linalg.cho_solve(scipy.linalg.cho_factor(params.M), np.eye(6))
+    Minv[np.abs(Minv) < 1e-15 * np.abs(Minv).max()] = 0.0
+    W, B = params.W, params.B
+    xg, yg, zg = (params.r_g * W - params.r_b * B).tolist()
+    vel = ["u", "v", "w", "p", "q", "r"]
+    rel = ["ur", "vr", "wr", "p", "q", "r"] if with_current else vel
+    L = [f"def rhs({', '.join(STATE)}, {', '.join(FORCE)}{', vcn, vce, vcd' if with_current else ''}):",
+         "    cf = cos(phi); sf = sin(phi); ct = cos(th); st = sin(th); cp = cos(psi); sp = sin(psi)",
+         "    j11 = cp * ct; j12 = sf * st * cp - sp * cf; j13 = sp * sf + st * cp * cf",
+         "    j21 = sp * ct; j22 = cp * cf + sf * st * sp; j23 = st * sp * cf - cp * sf",
+         "    j31 = -st; j32 = sf * ct; j33 = cf * ct",
+         "    a = (sf * q + cf * r) / ct"]
+    if with_current:
+        L += ["    uc = j11 * vcn + j21 * vce + j31 * vcd",
+              "    vc = j12 * vcn + j22 * vce + j32 * vcd",
+              "    wc = j13 * vcn + j23 * vce + j33 * vcd",
+              "    ur = u - uc; vr = v - vc; wr = w - wc",
+              "    c0 = r * vc - q * wc; c1 = p * wc - r * uc; c2 = q * uc - p * vc"]  # nu_c_dot = -w x nu_c
+    for i in range(6):
+        L.append(f"    P{i} = {_lin(M_RB[i], vel)}")
+    for i in range(6):
+        L.append(f"    A{i} = {_lin(M_A[i], rel)}")
+    ur, vr, wr = rel[:3]
+    cor = [  # C_RB(nu) nu + C_A(nu_r) nu_r, Kirchhoff form
+        "q * P2 - r * P1 + q * A2 - r * A1",
+        "r * P0 - p * P2 + r * A0 - p * A2",
+        "p * P1 - q * P0 + p * A1 - q * A0",
+        f"v * P2 - w * P1 + q * P5 - r * P4 + {vr} * A2 - {wr} * A1 + q * A5 - r * A4",
+        f"w * P0 - u * P2 + r * P3 - p * P5 + {wr} * A0 - {ur} * A2 + r * A3 - p * A5",
+        f"u * P1 - v * P0 + p * P4 - q * P3 + {ur} * A1 - {vr} * A0 + p * A4 - q * A3",
+    ]
+    g = [  # restoring (3.41)
+        _sum([_term(W - B, "st")]),
+        _sum([_term(-(W - B), "ct * sf")]),
+        _sum([_term(-(W - B), "ct * cf")]),
+        _sum([_term(-yg, "ct * cf"), _term(zg, "ct * sf")]),
+        _sum([_term(zg, "st"), _term(xg, "ct * cf")]),
+        _sum([_term(-xg, "ct * sf"), _term(-yg, "st")]),
+    ]
+    for i in range(6):
+        damp = _sum([_term(float(c), n) for c, n in zip(D_l[i], rel)] + [_term(float(dq[i]), f"abs({rel[i]}) * {rel[i]}")])
+        extra = f" + ({_lin(M_A[i, :3], ['c0', 'c1', 'c2'])})" if with_current else ""
+        L.append(f"    F{i} = {FORCE[i]} - ({cor[i]}) - ({damp}) - ({g[i]}){extra}")
+    L += ["    return (j11 * u + j12 * v + j13 * w, j21 * u + j22 * v + j23 * w, j31 * u + j32 * v + j33 * w,",
+          "            p + a * st, cf * q - sf * r, a,"]
+    acc = [_lin(Minv[i], [f"F{k}" for k in range(6)]) for i in range(6)]
+    L.append("            " + ", ".join(acc) + ")")
+    return "\n".join(L) + "\n"
+
+
+def make_rhs(params: VehicleParams, with_current: bool = False, batch: bool = False):
+    """Compile the state derivative f(*state12, *force6[, *current_ned3]) -> 12-tuple."""
+    ns = {"cos": np.cos, "sin": np.sin} if batch else {"cos": math.cos, "sin": math.sin}
+    src = rhs_source(params, with_current)
+    exec(compile(src, f"<vehicle_sim.kernel {params.name}>", "exec"), ns)
+    fn = ns["rhs"]
+    fn.source = src
+    return fn

@@ -1,0 +1,245 @@
+"""Vehicle parameters as data: typed, unit-checked, validated on load.
+
+Symbols (dissertation ch. 3): M_RB rigid-body and M_A added-mass inertia
+(3.6)-(3.14), D_l linear and D_n quadratic damping (3.30)-(3.37), W = m g and
+B = rho g volume with CG r_g and CB r_b for the restoring forces (3.38)-(3.41).
+Coefficients are stored as SNAME hydrodynamic derivatives (X_udot, X_u, X_u|u|
+... all <= 0), as the dissertation writes them; the matrices are their negatives.
+A preset file is TOML; every value carries its unit and source.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ParameterError", "Actuator", "VehicleParams", "load_preset", "preset_names", "skew"]
+
+_LIN = ["kg", "kg", "kg", "kg m^2", "kg m^2", "kg m^2"]
+
+
+class ParameterError(ValueError):
+    """A preset value is missing, malformed or physically invalid; names the field."""
+
+    def __init__(self, where: str, fieldname: str, message: str):
+        super().__init__(f"{where}: {fieldname}: {message}")
+        self.field = fieldname
+
+
+def skew(a) -> np.ndarray:
+    """S(a) with S(a) b = a x b."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """One actuator: tau += column * command, command limited to [min, max] (unit)."""
+
+    name: str
+    column: tuple[float, ...]
+    unit: str
+    min: float
+    max: float
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    name: str
+    provenance: str  # "derived" or "published"
+    rho: float
+    g: float
+    length: float
+    radius: float
+    mass: float
+    inertia: np.ndarray  # (3, 3) about the CG
+    r_g: np.ndarray  # CG in body axes from the body origin (m)
+    r_b: np.ndarray  # CB
+    volume: float
+    added_mass: np.ndarray  # (6, 6) SNAME derivatives, <= 0 on the diagonal
+    linear_damping: np.ndarray  # (6, 6) SNAME derivatives X_u ... N_r
+    quadratic_damping: np.ndarray  # (6,) X_u|u| ... N_r|r|
+    actuators: dict[str, tuple[Actuator, ...]] = field(default_factory=dict)
+    description: str = ""
+
+    # -- derived matrices --------------------------------------------------
+    @property
+    def W(self) -> float:
+        return self.mass * self.g
+
+    @property
+    def B(self) -> float:
+        """Buoyancy rho g volume; a volume within 1e-12 of m / rho is neutral (B = W
+        exactly), so that float rounding of the preset does not create a net force."""
+        if abs(self.volume * self.rho - self.mass) <= 1e-12 * self.mass:
+            return self.W
+        return self.rho * self.g * self.volume
+
+    @property
+    def M_RB(self) -> np.ndarray:
+        """Rigid-body inertia about the body origin (3.6; Fossen 3.44), parallel-axis inertia."""
+        m, S = self.mass, skew(self.r_g)
+        Io = self.inertia - m * S @ S
+        return np.block([[m * np.eye(3), -m * S], [m * S, Io]])
+
+    @property
+    def M_A(self) -> np.ndarray:
+        """Added mass (3.11): M_A = -[X_udot ...]."""
+        return -self.added_mass
+
+    @property
+    def M(self) -> np.ndarray:
+        return self.M_RB + self.M_A
+
+    @property
+    def D_l(self) -> np.ndarray:
+        """Linear damping matrix (3.30)."""
+        return -self.linear_damping
+
+    @property
+    def d_quad(self) -> np.ndarray:
+        """Quadratic damping coefficients d_u ... d_r (3.31), >= 0."""
+        return -self.quadratic_damping
+
+    def lumped(self) -> dict[str, float]:
+        """The 19 parameters of the simplified model (3.49): m1..m6, d1..d6, du..dr, alpha_g.
+
+        Valid for the symmetric torpedo of Remarks 3.2.1-3.2.5; raises otherwise.
+        """
+        where = self.name
+        if np.any(self.r_g != 0) or np.any(self.r_b[:2] != 0):
+            raise ParameterError(where, "r_g/r_b", "the simplified model needs the origin at the CG and x_B = y_B = 0")
+        for nm, A in (("M", self.M), ("linear_damping", self.D_l)):
+            if np.any(A - np.diag(np.diag(A))):
+                raise ParameterError(where, nm, "the simplified model needs a diagonal matrix")
+        if abs(self.W - self.B) > 1e-9 * self.W:
+            raise ParameterError(where, "volume", "the simplified model needs neutral buoyancy W = B")
+        m, d, dq = np.diag(self.M), np.diag(self.D_l), self.d_quad
+        out = {f"m{i + 1}": float(m[i]) for i in range(6)} | {f"d{i + 1}": float(d[i]) for i in range(6)}
+        out |= {f"d_{c}": float(v) for c, v in zip("uvwpqr", dq)}
+        out["alpha_g"] = float((self.r_g[2] - self.r_b[2]) * self.W)
+        return out
+
+
+# -- loading -------------------------------------------------------------------
+_PRESETS = Path(__file__).parent / "presets"
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in _PRESETS.glob("*.toml"))
+
+
+def load_preset(name_or_path: str | Path = "torpedo-2.3m") -> VehicleParams:
+    """Load a shipped preset by name, or a TOML file by path; validate it."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        text, where = p.read_text(encoding="utf-8"), str(p)
+    else:
+        res = _PRESETS / f"{name_or_path}.toml"
+        if not res.is_file():
+            raise ParameterError(str(name_or_path), "preset", f"unknown preset; available: {', '.join(preset_names())}")
+        text, where = res.read_text(encoding="utf-8"), f"preset {name_or_path}"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(where, "file", f"invalid TOML: {e}") from None
+    return _parse(data, where)
+
+
+def _entry(data: dict, section: str, key: str, where: str) -> dict:
+    sec = data.get(section)
+    if not isinstance(sec, dict) or key not in sec:
+        raise ParameterError(where, f"{section}.{key}", "missing (no silent defaults)")
+    e = sec[key]
+    if not isinstance(e, dict) or not {"value", "unit", "source"} <= e.keys():
+        raise ParameterError(where, f"{section}.{key}", "must be a table with value, unit and source")
+    return e
+
+
+def _value(data, section, key, where, unit, shape_options):
+    e = _entry(data, section, key, where)
+    name = f"{section}.{key}"
+    if e["unit"] != unit:
+        raise ParameterError(where, name, f"unit {e['unit']!r}, expected {unit!r}")
+    try:
+        v = np.asarray(e["value"], dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(where, name, "value must be numeric") from None
+    if v.shape not in shape_options:
+        raise ParameterError(where, name, f"shape {v.shape}, expected one of {shape_options}")
+    if not np.all(np.isfinite(v)):
+        raise ParameterError(where, name, "value must be finite")
+    return v
+
+
+def _parse(data: dict, where: str) -> VehicleParams:
+    veh = data.get("vehicle", {})
+    if not isinstance(veh, dict) or "name" not in veh or veh.get("provenance") not in ("derived", "published"):
+        raise ParameterError(where, "vehicle", "needs name and provenance = 'derived' | 'published'")
+    sc = lambda s, k, u: float(_value(data, s, k, where, u, [()]))  # noqa: E731
+    rho, g = sc("environment", "rho", "kg/m^3"), sc("environment", "g", "m/s^2")
+    length, radius = sc("geometry", "length", "m"), sc("geometry", "radius", "m")
+    mass, volume = sc("rigid_body", "mass", "kg"), sc("rigid_body", "volume", "m^3")
+    for nm, v in (("environment.rho", rho), ("environment.g", g), ("geometry.length", length),
+                  ("geometry.radius", radius), ("rigid_body.mass", mass), ("rigid_body.volume", volume)):
+        if not v > 0:
+            raise ParameterError(where, nm, f"must be > 0, got {v}")
+    inertia = _value(data, "rigid_body", "inertia", where, "kg m^2", [(3,), (3, 3)])
+    if _entry(data, "rigid_body", "inertia", where).get("about", "CG") != "CG":
+        raise ParameterError(where, "rigid_body.inertia", "must be given about the CG (about = 'CG')")
+    inertia = np.diag(inertia) if inertia.ndim == 1 else inertia
+    if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-12 * np.abs(inertia).max()):
+        raise ParameterError(where, "rigid_body.inertia", "inertia tensor must be symmetric")
+    ev = np.linalg.eigvalsh(inertia)
+    if ev.min() <= 0:
+        raise ParameterError(where, "rigid_body.inertia", f"must be positive definite (eigenvalues {ev})")
+    r_g = _value(data, "rigid_body", "r_g", where, "m", [(3,)])
+    r_b = _value(data, "rigid_body", "r_b", where, "m", [(3,)])
+
+    def six(key, unit_diag, sign_name):
+        e = _entry(data, "hydrodynamics", key, where)
+        unit = unit_diag if np.asarray(e["value"], dtype=object).ndim == 1 else "SI"
+        v = _value(data, "hydrodynamics", key, where, unit, [(6,), (6, 6)])
+        v = np.diag(v) if v.ndim == 1 else v
+        bad = np.flatnonzero(np.diag(v) > 0)
+        if bad.size:
+            raise ParameterError(where, f"hydrodynamics.{key}",
+                                 f"{sign_name}[{bad[0]}] = {np.diag(v)[bad[0]]} > 0: SNAME derivatives are <= 0 ((3.27)/(3.35))")
+        if not np.allclose(v, v.T, rtol=0, atol=1e-12 * max(np.abs(v).max(), 1.0)) and key == "added_mass":
+            raise ParameterError(where, "hydrodynamics.added_mass", "added-mass matrix must be symmetric")
+        return v
+
+    added = six("added_mass", _LIN, "added mass derivative")
+    lin = six("linear_damping", ["kg/s"] * 3 + ["kg m^2/s"] * 3, "linear damping derivative")
+    quad = _value(data, "hydrodynamics", "quadratic_damping", where, ["kg/m"] * 3 + ["kg m^2"] * 3, [(6,)])
+    if np.any(quad > 0):
+        i = int(np.flatnonzero(quad > 0)[0])
+        raise ParameterError(where, "hydrodynamics.quadratic_damping", f"[{i}] = {quad[i]} > 0: SNAME derivatives are <= 0 ((3.35))")
+    actuators = {}
+    for set_name, items in (data.get("actuators") or {}).items():
+        acts = []
+        for k, a in enumerate(items):
+            nm = f"actuators.{set_name}[{k}]"
+            try:
+                col = tuple(float(c) for c in a["column"])
+                act = Actuator(str(a["name"]), col, str(a["unit"]), float(a["min"]), float(a["max"]), str(a.get("source", "")))
+            except (KeyError, TypeError, ValueError) as e:
+                raise ParameterError(where, nm, f"needs name, column (6), unit, min, max: {e}") from None
+            if len(col) != 6 or not all(np.isfinite(col)) or not any(col):
+                raise ParameterError(where, nm, "column must be 6 finite numbers, not all zero")
+            if not (np.isfinite(act.min) and np.isfinite(act.max) and act.min <= 0 <= act.max and act.min < act.max):
+                raise ParameterError(where, nm, f"limits must satisfy min <= 0 <= max, got [{act.min}, {act.max}]")
+            acts.append(act)
+        actuators[set_name] = tuple(acts)
+    params = VehicleParams(str(veh["name"]), veh["provenance"], rho, g, length, radius, mass, inertia, r_g, r_b,
+                           volume, added, lin, quad, actuators, str(veh.get("description", "")))
+    try:
+        np.linalg.cholesky(params.M)
+    except np.linalg.LinAlgError:
+        raise ParameterError(where, "M", "M = M_RB + M_A is not symmetric positive definite") from None
+    if not np.allclose(params.M, params.M.T, rtol=0, atol=1e-9 * np.abs(params.M).max()):
+        raise ParameterError(where, "M", "M = M_RB + M_A is not symmetric")
+    return params
