@@ -1,0 +1,72 @@
+"""References for path following: the path p_d(sigma) and the speed profile u0.
+
+A reference path returns p_d, p_d' and p_d'' at sigma as 3-tuples of floats
+(the controller's hot path avoids small numpy arrays). Two kinds: the analytic
+spiral (7.1) of the off-line scenario, and the planner's committed path
+(B-spline or quintic), which grows while the vehicle follows it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["SpiralPath", "PlannedPath", "SpeedProfile"]
+
+
+class SpiralPath:
+    """(7.1): x_d = -R cos s, y_d = R sin s, z_d = c s (R = 50 m, c = 3 m/rad)."""
+
+    final = False
+
+    def __init__(self, radius: float = 50.0, pitch: float = 3.0, sigma_end: float = math.inf):
+        self.radius, self.pitch, self._end = radius, pitch, sigma_end
+
+    @property
+    def sigma_range(self) -> tuple[float, float]:
+        return 0.0, self._end
+
+    def at(self, sigma: float):
+        R, c = self.radius, self.pitch
+        cs, ss = math.cos(sigma), math.sin(sigma)
+        return (-R * cs, R * ss, c * sigma), (R * ss, R * cs, c), (R * cs, -R * ss, 0.0)
+
+
+class PlannedPath:
+    """Adapter for a planner ``Path`` (which may still be growing).
+
+    ``final`` says the path ends at the mission's last way-point (the planner
+    was finished), so the controller must come to rest there.
+    """
+
+    def __init__(self, path, final: bool = False):
+        self.path = path
+        self.final = final
+
+    @property
+    def sigma_range(self) -> tuple[float, float]:
+        return self.path.sigma_range
+
+    def at(self, sigma: float):
+        d = self.path.at(sigma).tolist()
+        return tuple(d[0]), tuple(d[1]), tuple(d[2])
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """u0(t, d_e) = u0* (1 - u1* exp(-u2* t)) exp(-u3* d_e)   (5.170), (7.2) with t0 = 0."""
+
+    u0: float
+    u1: float = 0.5
+    u2: float = 2.0
+    u3: float = 1.0
+
+    def __post_init__(self):
+        if not (self.u0 > 0 and 0 < self.u1 < 1 and self.u2 > 0 and self.u3 > 0):
+            raise ValueError(f"speed profile needs u0* > 0, 0 < u1* < 1, u2*, u3* > 0: {self}")
+
+    def __call__(self, t: float, d_e: float) -> tuple[float, float]:
+        """(u0, du0/dt at fixed d_e)."""
+        e2 = math.exp(-self.u2 * t)
+        e3 = math.exp(-self.u3 * d_e)
+        return self.u0 * (1.0 - self.u1 * e2) * e3, self.u0 * self.u1 * self.u2 * e2 * e3
