@@ -30,11 +30,11 @@ while |p_d'| -> 0 (spec 8.2).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from .projection import clip_scalar, clip_to_ball, proj_scalar, proj_vector
+from .projection import clip_to_ball, proj_vector
 from .reference import SpeedProfile
 
 __all__ = ["UnderactuatedGains", "AdaptiveState", "Diagnostics", "BacksteppingController",
@@ -111,36 +111,64 @@ class UnderactuatedGains:
         return cls(0.22, 0.1, 1.0, (0.1, 0.1, 0.1), (580.0, 580.0, 580.0), SpeedProfile(0.6344, 0.5, 2.0, 1.0))
 
 
+_SPECIAL = np.array([1, 2, 3, 4, 5, 6, 7, 8, 22, 23, 24, 38, 39, 53]) - 1
+# theta_3 is kept internally as [14 special entries, then the three 13-entry
+# blocks of F_1, F_2, F_3 (table entries 9-21, 25-37, 40-52)], so that F is
+# [F_s | blockdiag] and no scatter is needed in the hot path.
+_PERM3 = np.concatenate([_SPECIAL, np.arange(8, 21), np.arange(24, 37), np.arange(39, 52)])
+
+
 @dataclass(frozen=True)
 class AdaptiveState:
-    """Controller state: path variable and the adaptive estimates theta_1..theta_4."""
+    """Controller state: path variable sigma and the adaptive estimates.
+
+    theta1 (13) has the vector projection; the 68 scalar-projected estimates
+    (theta2: 3, theta3: 53, theta4: 12) are stored together in ``scalars``.
+    """
 
     sigma: float
-    theta1: np.ndarray  # (13,)
-    theta2: np.ndarray  # (3,)
-    theta3: np.ndarray  # (53,)
-    theta4: np.ndarray  # (12,)
+    theta1: np.ndarray
+    scalars: np.ndarray
+
+    @classmethod
+    def from_parts(cls, sigma, theta1, theta2, theta3, theta4) -> "AdaptiveState":
+        th3 = np.asarray(theta3, float)
+        return cls(float(sigma), np.asarray(theta1, float).copy(),
+                   np.concatenate([np.asarray(theta2, float), th3[_PERM3], np.asarray(theta4, float)]))
+
+    @property
+    def theta2(self) -> np.ndarray:
+        return self.scalars[:3].copy()
+
+    @property
+    def theta3(self) -> np.ndarray:
+        out = np.empty(53)
+        out[_PERM3] = self.scalars[3:56]
+        return out
+
+    @property
+    def theta4(self) -> np.ndarray:
+        return self.scalars[56:].copy()
 
 
-@dataclass
 class Diagnostics:
-    d_e: float = math.nan
-    u_tilde: float = math.nan
-    eta_gamma: tuple = (math.nan,) * 3
-    v2_tilde: tuple = (math.nan,) * 3
-    a1_over_de: float = math.nan
-    ae_over_de: float = math.nan
-    cos_gamma: tuple = (math.nan, math.nan)
-    u0: float = math.nan
-    u_d: float = math.nan
-    sigma_dot: float = 0.0
-    at_end: bool = False
-    fault: str | None = None
-    invariant_violations: list = field(default_factory=list)
+    """Per-step figures of the controller (None/NaN where not computed)."""
+
+    __slots__ = ("d_e", "u_tilde", "eta_gamma", "v2_tilde", "a1_over_de", "ae_over_de", "cos_gamma", "u0", "u_d",
+                 "sigma_dot", "at_end", "fault", "invariant_violations")
+
+    def __init__(self):
+        nan = math.nan
+        self.d_e = self.u_tilde = self.a1_over_de = self.ae_over_de = self.u0 = self.u_d = nan
+        self.eta_gamma = self.v2_tilde = (nan, nan, nan)
+        self.cos_gamma = (nan, nan)
+        self.sigma_dot = 0.0
+        self.at_end = False
+        self.fault: str | None = None
+        self.invariant_violations: list[str] = []
 
 
-_SPECIAL = np.array([1, 2, 3, 4, 5, 6, 7, 8, 22, 23, 24, 38, 39, 53]) - 1
-_BLOCKS = (slice(8, 21), slice(24, 37), slice(39, 52))
+_BLOCK_IDX = np.array([1, 2, 0, 2, 0, 1, 0, 0, 1, 1, 2, 2, 0])  # which b_jk each block entry uses
 
 
 class BacksteppingController:
@@ -160,9 +188,12 @@ class BacksteppingController:
         self.theta4_true = theta4_of(lumped, disturbance_bound)
         self.b1 = 2.0 * float(np.linalg.norm(self.theta1_true))  # VALIDATED-FIX 1: one norm bound
         self.e1 = 0.1 * self.b1
-        self.b2, self.e2 = _bounds(self.theta2_true)
-        self.b3, self.e3 = _bounds(self.theta3_true)
-        self.b4, self.e4 = _bounds(self.theta4_true)
+        true = np.concatenate([self.theta2_true, self.theta3_true[_PERM3], self.theta4_true])
+        self.bs, self.es = _bounds(true)  # projection bounds of the 68 scalar estimates
+        self._bs2 = self.bs * self.bs
+        self._inv_den = 1.0 / (self.es * self.es + 2.0 * self.es * self.bs)
+        self._rs = self.bs + self.es
+        self._gain_s = np.concatenate([np.asarray(g.gamma2, float), np.full(53, g.gamma3), np.full(12, g.gamma4)])
         self._K2, self._K3 = g.K2, g.K3
         self._eps_tau = g.eps_tau
 
@@ -170,17 +201,17 @@ class BacksteppingController:
         """Estimates at nominal * (1 +- error), alternating signs (A23); bounds estimates 0."""
         s1 = np.where(np.arange(13) % 2 == 0, 1.0, -1.0) * pattern
         s3 = np.where(np.arange(53) % 2 == 0, 1.0, -1.0) * pattern
-        return AdaptiveState(float(sigma0), self.theta1_true * (1 + error * s1), np.zeros(3),
-                             self.theta3_true * (1 + error * s3), np.zeros(12))
+        return AdaptiveState.from_parts(sigma0, self.theta1_true * (1 + error * s1), np.zeros(3),
+                                        self.theta3_true * (1 + error * s3), np.zeros(12))
 
     def check_state(self, s: AdaptiveState) -> list[str]:
         """Estimates outside E_1 (should never happen: clipped every step)."""
         out = []
         if np.linalg.norm(s.theta1) > self.b1 + self.e1 + 1e-9:
             out.append("theta1 outside E_1")
-        for nm, th, b, e in (("theta2", s.theta2, self.b2, self.e2), ("theta3", s.theta3, self.b3, self.e3),
-                             ("theta4", s.theta4, self.b4, self.e4)):
-            if np.any(np.abs(th) > b + e + 1e-9):
+        bad = np.abs(s.scalars) > self._rs + 1e-9
+        for nm, sl in (("theta2", slice(0, 3)), ("theta3", slice(3, 56)), ("theta4", slice(56, 68))):
+            if bad[sl].any():
                 out.append(f"{nm} outside E_1")
         return out
 
@@ -195,8 +226,8 @@ class BacksteppingController:
     def step(self, t: float, eta, nu, state: AdaptiveState, ref, h: float):
         g = self.gains
         diag = Diagnostics()
-        x, y, z, phi, th, psi = (float(c) for c in eta)
-        u, v, w, p, q, r = (float(c) for c in nu)
+        x, y, z, phi, th, psi = eta.tolist() if isinstance(eta, np.ndarray) else eta
+        u, v, w, p, q, r = nu.tolist() if isinstance(nu, np.ndarray) else nu
         if abs(th) > math.radians(80.0):
             return self._fallback(nu, state, diag, f"|theta| = {abs(th):.3f} rad too close to 90 deg")
         lo, hi = ref.sigma_range
@@ -265,9 +296,9 @@ class BacksteppingController:
         T5 = -(g.k1 * ded - (da2 * v + da3 * w) / a1 + (a2 * v + a3 * w) * da1 / (a1 * a1) + dg)
         f1 = np.array([v * r, -w * q, -ud, -abs(u) * ud, T5, -dv * w * p, dv * u * r, dv * v, dv * abs(v) * v,
                        -dw * u * q, dw * v * p, dw * w, dw * abs(w) * w])
-        th1, th2 = state.theta1, state.theta2
+        th1, ths = state.theta1, state.scalars
         e21, e22, e23 = g.eps_u
-        t21, t22, t23 = float(th2[0]), float(th2[1]), float(th2[2])
+        t21, t22, t23 = ths[:3].tolist()
         tau_u = (-g.c_u * ut - float(th1 @ f1) - t21 * math.tanh(ut * t21 / e21)
                  - t22 * dv * math.tanh(dv * ut * t22 / e22) - t23 * dw * math.tanh(dw * ut * t23 / e23))  # (5.188)
         # --- orientation errors (5.155)-(5.164)
@@ -310,47 +341,43 @@ class BacksteppingController:
         X1 = -ct * thd * y2 + dy0 - st * dy2
         X2 = -sf * phid * y1 + (cf * ct * phid - sf * st * thd) * y2 + cf * dy1 + sf * ct * dy2
         X3 = -cf * phid * y1 - (sf * ct * phid + cf * st * thd) * y2 - sf * dy1 + cf * ct * dy2
-        # --- regressors F (3x53) and G (3x12) (5.208)-(5.220)
-        F = np.zeros((3, 53))
-        F[:, _SPECIAL] = np.array([
+        # --- regressors F (3x53) and G (3x12) (5.208)-(5.220); F = [F_s | blocks]
+        Fs = np.array([
             [v * w, -v * w, q * rd_, -r * qd_, -pd_, -pd_ * abs(p), -sf * ct, -X1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             [0.0, w * u, -X2, r * pd_, 0.0, 0.0, 0.0, -p * rd_, -w * u, -qd_, -st, 0.0, 0.0, -qd_ * abs(q)],
             [-v * u, 0.0, -q * pd_, -X3, 0.0, 0.0, 0.0, p * qd_, v * u, 0.0, 0.0, -rd_, -rd_ * abs(r), 0.0]])
-        H = np.array([[0.0, -p * w, 0.0], [0.0, 0.0, p * v], [q * w, 0.0, 0.0], [0.0, 0.0, -q * u],
-                      [-r * v, 0.0, 0.0], [0.0, r * u, 0.0], [u, 0.0, 0.0], [u * abs(u), 0.0, 0.0],
-                      [0.0, v, 0.0], [0.0, v * abs(v), 0.0], [0.0, 0.0, w], [0.0, 0.0, w * abs(w)],
-                      [-tau_u, 0.0, 0.0]])
+        hv = np.array([-p * w, p * v, q * w, -q * u, -r * v, r * u, u, u * abs(u), v, v * abs(v), w, w * abs(w), -tau_u])
         Bm = np.array([b1, b2, b3])
-        blk = Bm @ H.T  # (3, 13): row j is the 13-entry block of F_j
-        F[0, _BLOCKS[0]] = blk[0]
-        F[1, _BLOCKS[1]] = blk[1]
-        F[2, _BLOCKS[2]] = blk[2]
-        Gb = np.concatenate([np.ones((3, 1)), -Bm], axis=1)  # (3, 4): G_j's non-zero block
-        th3, th4 = state.theta3, state.theta4
-        gt = Gb * th4.reshape(3, 4)
+        blk = Bm[:, _BLOCK_IDX] * hv  # (3, 13): row j is the block of F_j
+        th3s, th3b, th4 = ths[3:17], ths[17:56].reshape(3, 13), ths[56:].reshape(3, 4)
+        Gb = np.array([[1.0, -b1[0], -b1[1], -b1[2]], [1.0, -b2[0], -b2[1], -b2[2]], [1.0, -b3[0], -b3[1], -b3[2]]])
+        gt = Gb * th4
         v2t = np.array([w1, w2, w3])
         Gtheta = (gt * np.tanh(v2t[:, None] * gt / self._eps_tau)).sum(axis=1)  # (5.205)
+        Ftheta = Fs @ th3s + (blk * th3b).sum(axis=1)
         k31, k32, k33 = self._K3
         # (5.202): tau_2 = -K3 v2~ - J2^T eta_gamma - F theta3 - G_theta
-        J2T_eta = (phi, sf * tt * phi + cf * g1 + sf / ct * g2, cf * tt * phi - sf * g1 + cf / ct * g2)
-        tau2 = -np.array([k31 * w1, k32 * w2, k33 * w3]) - np.array(J2T_eta) - F @ th3 - Gtheta
-        tau = np.array([tau_u, 0.0, 0.0, tau2[0], tau2[1], tau2[2]])
-        if not np.all(np.isfinite(tau)):
+        e2 = (Ftheta + Gtheta).tolist()
+        tau_p = -k31 * w1 - phi - e2[0]
+        tau_q = -k32 * w2 - (sf * tt * phi + cf * g1 + sf / ct * g2) - e2[1]
+        tau_r = -k33 * w3 - (cf * tt * phi - sf * g1 + cf / ct * g2) - e2[2]
+        if not (math.isfinite(tau_u) and math.isfinite(tau_p) and math.isfinite(tau_q) and math.isfinite(tau_r)):
             return self._fallback(nu, state, diag, "non-finite control output")
+        tau = np.array([tau_u, 0.0, 0.0, tau_p, tau_q, tau_r])
         # --- adaptation (5.189), (5.204), (5.206), Euler over h, then back into E_1
         new1 = clip_to_ball(th1 + h * g.gamma1 * proj_vector(th1, f1 * ut, self.b1, self.e1), self.b1, self.e1)
-        s2v = np.array([abs(ut), abs(ut * dv), abs(ut * dw)])
-        new2 = clip_scalar(th2 + h * np.asarray(g.gamma2) * proj_scalar(th2, s2v, self.b2, self.e2), self.b2, self.e2)
-        new3 = clip_scalar(th3 + h * g.gamma3 * proj_scalar(th3, v2t @ F, self.b3, self.e3), self.b3, self.e3)
-        s4 = np.abs(v2t[:, None] * Gb).ravel()
-        new4 = clip_scalar(th4 + h * g.gamma4 * proj_scalar(th4, s4, self.b4, self.e4), self.b4, self.e4)
+        sdir = np.concatenate([(abs(ut), abs(ut * dv), abs(ut * dw)), v2t @ Fs, (blk * v2t[:, None]).ravel(),
+                               np.abs(v2t[:, None] * Gb).ravel()])
+        f = (ths * ths - self._bs2) * self._inv_den  # (5.116), elementwise
+        sdir *= 1.0 - f * ((f > 0.0) & (ths * sdir > 0.0))  # (5.130), FIX-6
+        news = np.minimum(np.maximum(ths + h * self._gain_s * sdir, -self._rs), self._rs)
         new_sigma = min(max(sigma + h * sdot, lo), hi)
         diag.u_tilde, diag.u_d = ut, ud
         diag.eta_gamma = (phi, g1, g2)
         diag.v2_tilde = (w1, w2, w3)
         if cg1 <= 0 or cg2 <= 0:
             diag.invariant_violations.append("cos(gamma) <= 0")
-        return tau, AdaptiveState(new_sigma, new1, new2, new3, new4), diag
+        return tau, AdaptiveState(new_sigma, new1, news), diag
 
 
 def _end_point(ref):
