@@ -155,7 +155,7 @@ class Diagnostics:
     """Per-step figures of the controller (None/NaN where not computed)."""
 
     __slots__ = ("d_e", "u_tilde", "eta_gamma", "v2_tilde", "a1_over_de", "ae_over_de", "cos_gamma", "u0", "u_d",
-                 "sigma_dot", "at_end", "fault", "invariant_violations")
+                 "sigma_dot", "at_end", "fault", "invariant_violations", "extras")
 
     def __init__(self):
         nan = math.nan
@@ -166,6 +166,7 @@ class Diagnostics:
         self.at_end = False
         self.fault: str | None = None
         self.invariant_violations: list[str] = []
+        self.extras: dict | None = None  # internals (T5, X, B, F, G, f1, v2d) when the controller's debug is on
 
 
 _BLOCK_IDX = np.array([1, 2, 0, 2, 0, 1, 0, 0, 1, 1, 2, 2, 0])  # which b_jk each block entry uses
@@ -196,6 +197,7 @@ class BacksteppingController:
         self._gain_s = np.concatenate([np.asarray(g.gamma2, float), np.full(53, g.gamma3), np.full(12, g.gamma4)])
         self._K2, self._K3 = g.K2, g.K3
         self._eps_tau = g.eps_tau
+        self.debug = False
 
     def initial_state(self, sigma0: float = 0.0, error: float = 0.2, pattern: int = 1) -> AdaptiveState:
         """Estimates at nominal * (1 +- error), alternating signs (A23); bounds estimates 0."""
@@ -377,6 +379,15 @@ class BacksteppingController:
         diag.v2_tilde = (w1, w2, w3)
         if cg1 <= 0 or cg2 <= 0:
             diag.invariant_violations.append("cos(gamma) <= 0")
+        if self.debug:
+            Ffull = np.zeros((3, 53))
+            Ffull[:, _PERM3] = np.concatenate([Fs, blk[0:1] * [[1], [0], [0]], blk[1:2] * [[0], [1], [0]],
+                                               blk[2:3] * [[0], [0], [1]]], axis=1)
+            Gfull = np.zeros((3, 12))
+            for j in range(3):
+                Gfull[j, 4 * j:4 * j + 4] = Gb[j]
+            diag.extras = {"T5": T5, "X": np.array([X1, X2, X3]), "B": Bm, "F": Ffull, "G": Gfull, "f1": f1,
+                           "v2d": np.array([pd_, qd_, rd_]), "du_dv": dv, "du_dw": dw}
         return tau, AdaptiveState(new_sigma, new1, news), diag
 
 

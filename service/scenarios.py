@@ -1,0 +1,305 @@
+"""The dissertation's simulation scenarios as runnable closed loops (spec section 8).
+
+U-OFF (7.1.1: analytic spiral (7.1)), U-ON (7.1.2: Table 7.1 fed point by point
+into the cubic B-spline window, W = 7), and variants beyond the dissertation
+(ocean current, larger parameter error, the ILOS baseline). The controller is
+sampled every h_control with zero-order hold; the plant is integrated every
+h_plant <= h_control with the scenario's integrator. The fully actuated
+scenarios F-NOM / F-GESO live in ``fully_actuated_scenarios``.
+
+Which numbers come from the dissertation and which are recommended defaults is
+listed per scenario in ``SCENARIOS`` and in the README.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+
+from ..control import BacksteppingController, PlannedPath, SpiralPath, UnderactuatedGains
+from ..planner import StreamingPlanner, table_7_1
+from ..vehicle_sim import Simulator, load_preset
+from ..vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
+
+__all__ = ["Scenario", "RunResult", "OnlineFeeder", "SCENARIOS", "run", "scenario"]
+
+
+class OnlineFeeder:
+    """Feeds way-points into the streaming planner as the path variable advances.
+
+    The first W + 1 way-points are known at t = 0; way-point k + W is pushed
+    when sigma crosses k (spec 8.2), so the committed path stays at least one
+    segment ahead of sigma. After the last way-point the planner is finished
+    and the path becomes final.
+    """
+
+    def __init__(self, waypoints: np.ndarray, kind: str = "bspline", window: int = 7):
+        self.q = np.asarray(waypoints, float)
+        self.window = window
+        self.planner = StreamingPlanner(kind, window)
+        self.ref = PlannedPath(self.planner.path)
+        self._next = 0
+        self._push(min(window + 1, len(self.q)))
+
+    def _push(self, upto: int) -> None:
+        while self._next < upto:
+            self.planner.push(self.q[self._next])
+            self._next += 1
+        if self._next == len(self.q) and not self.planner.finished:
+            self.planner.finish()
+            self.ref.final = True
+
+    def update(self, sigma: float) -> None:
+        self._push(min(int(math.floor(sigma)) + self.window + 1, len(self.q)))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    gains: UnderactuatedGains
+    eta0: tuple
+    t_end: float
+    h_plant: float = 1e-3
+    h_control: float = 1e-3
+    integrator: str = "bs3"
+    disturbance: Disturbance | None = None
+    disturbance_bound: tuple = (1.0,) * 6
+    current_ned: tuple = (0.0, 0.0, 0.0)
+    estimate_error: float = 0.2
+    estimate_pattern: int = 1
+    transient: float = 100.0
+    band: tuple = (0.08, 0.124)  # d_e band reported as "entered" (spec 8.1 / 8.2)
+    path: str = "spiral"  # "spiral" or "table7.1"
+    controller: str = "backstepping"  # or "ilos"
+    preset: str = "torpedo-2.3m"
+    provenance: dict = field(default_factory=dict)
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    metrics: dict
+    series: dict
+
+    def save(self, out_dir) -> dict:
+        """Write metrics.json and series.npz / series.csv into out_dir; returns the paths."""
+        import json
+        from pathlib import Path
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(self.metrics, indent=2, sort_keys=True) + "\n")
+        np.savez_compressed(out / "series.npz", **self.series)
+        cols = [(k, v) for k, v in self.series.items()]
+        flat, names = [], []
+        for k, v in cols:
+            v = np.asarray(v)
+            if v.ndim == 1:
+                flat.append(v)
+                names.append(k)
+            else:
+                for i in range(v.shape[1]):
+                    flat.append(v[:, i])
+                    names.append(f"{k}{i}")
+        np.savetxt(out / "series.csv", np.column_stack(flat), delimiter=",", header=",".join(names), comments="",
+                   fmt="%.8g")
+        return {"metrics": str(out / "metrics.json"), "series": str(out / "series.npz")}
+
+
+def _reference(sc: Scenario):
+    if sc.path == "spiral":
+        return SpiralPath(), None
+    if sc.path == "table7.1":
+        feeder = OnlineFeeder(table_7_1(), "bspline", 7)
+        return feeder.ref, feeder
+    raise ValueError(f"unknown path {sc.path!r}")
+
+
+def make_controller(sc: Scenario, lumped: dict):
+    if sc.controller == "backstepping":
+        return BacksteppingController(sc.gains, lumped, sc.disturbance_bound)
+    if sc.controller == "ilos":
+        from ..control.ilos import ILOSController
+
+        return ILOSController.for_vehicle(lumped, sc.gains.speed)
+    raise ValueError(f"unknown controller {sc.controller!r}")
+
+
+def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dict], None] | None = None,
+        record_dt: float = 0.1, lumped_error: np.ndarray | None = None) -> RunResult:
+    """Run a scenario (optionally shortened to t_end); returns metrics and time series.
+
+    lumped_error: relative errors applied to the controller's *nominal*
+    parameters (Monte-Carlo); the plant always uses the preset.
+    """
+    params = load_preset(sc.preset)
+    lumped = params.lumped()
+    nominal = dict(lumped)
+    if lumped_error is not None:
+        nominal = {k: v * (1.0 + e) for (k, v), e in zip(lumped.items(), lumped_error)}
+    ctrl = make_controller(sc, nominal)
+    ref, feeder = _reference(sc)
+    state = ctrl.initial_state(0.0, sc.estimate_error, sc.estimate_pattern)
+    sim = Simulator(params, sc.integrator, sc.disturbance, sc.current_ned, eta0=sc.eta0)
+    T = sc.t_end if t_end is None else min(t_end, sc.t_end)
+    n_sub = max(1, round(sc.h_control / sc.h_plant))
+    hp = sc.h_control / n_sub
+    n_ctrl = int(round(T / sc.h_control))
+    rec_every = max(1, int(round(record_dt / sc.h_control)))
+    rows, faults, violations, e1_violations = [], [], 0, 0
+    last_progress = -1e9
+    wall0 = time.perf_counter()
+    t = 0.0
+    tau = np.zeros(6)
+    for k in range(n_ctrl):
+        t = k * sc.h_control
+        x = sim._x
+        tau, state, d = ctrl.step(t, x[:6], x[6:], state, ref, sc.h_control)
+        if d.fault:
+            faults.append((round(t, 4), d.fault))
+        if d.invariant_violations:
+            violations += 1
+        if feeder is not None:
+            feeder.update(state.sigma)
+        if k % rec_every == 0:
+            if hasattr(ctrl, "check_state") and ctrl.check_state(state):
+                e1_violations += 1
+            pd = ref.at(min(state.sigma, ref.sigma_range[1]))[0]
+            rows.append((t, *x, *tau, d.d_e, d.u_tilde, *d.eta_gamma, state.sigma, d.sigma_dot, d.u0, d.u_d, *pd,
+                         d.a1_over_de, d.ae_over_de, *d.cos_gamma))
+            if progress is not None and t - last_progress >= 10.0:
+                last_progress = t
+                progress(t, {"d_e": d.d_e, "sigma": state.sigma, "sigma_end": ref.sigma_range[1]})
+        for _ in range(n_sub):
+            sim.step(tau, hp)
+        if d.at_end and getattr(ref, "final", False) and d.d_e < sc.gains.delta + 0.05:
+            break
+        if len(faults) > 100:
+            break
+    wall = time.perf_counter() - wall0
+    series = _series(np.array(rows))
+    metrics = _metrics(sc, series, faults, violations, e1_violations, wall, t, ref, state)
+    return RunResult(sc, metrics, series)
+
+
+_COLS = (["t"] + [f"eta{i}" for i in range(6)] + [f"nu{i}" for i in range(6)] + [f"tau{i}" for i in range(6)]
+         + ["d_e", "u_tilde", "phi", "gamma1", "gamma2", "sigma", "sigma_dot", "u0", "u_d", "xd", "yd", "zd",
+            "a1_over_de", "ae_over_de", "cos_gamma1", "cos_gamma2"])
+
+
+def _series(a: np.ndarray) -> dict:
+    c = {n: a[:, i] for i, n in enumerate(_COLS)}
+    return {"t": c["t"], "eta": a[:, 1:7], "nu": a[:, 7:13], "tau": a[:, 13:19], "d_e": c["d_e"],
+            "u_tilde": c["u_tilde"], "eta_gamma": np.column_stack([c["phi"], c["gamma1"], c["gamma2"]]),
+            "sigma": c["sigma"], "sigma_dot": c["sigma_dot"], "u0": c["u0"], "u_d": c["u_d"],
+            "p_d": np.column_stack([c["xd"], c["yd"], c["zd"]]), "a1_over_de": c["a1_over_de"],
+            "ae_over_de": c["ae_over_de"], "cos_gamma": np.column_stack([c["cos_gamma1"], c["cos_gamma2"]])}
+
+
+def _stats(x: np.ndarray) -> dict:
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return {"min": None, "max": None, "mean": None, "std": None}
+    return {"min": float(x.min()), "max": float(x.max()), "mean": float(x.mean()), "std": float(x.std())}
+
+
+def _metrics(sc, s, faults, violations, e1_violations, wall, t_last, ref, state) -> dict:
+    after = s["t"] >= sc.transient
+    if not after.any():
+        after = s["t"] >= 0.5 * s["t"][-1]
+    tau = s["tau"]
+    names = ["tau_u", "tau_v", "tau_w", "tau_p", "tau_q", "tau_r"]
+    nu = s["nu"]
+    p_end = np.array(ref.at(ref.sigma_range[1])[0]) if math.isfinite(ref.sigma_range[1]) else None
+    m = {
+        "scenario": sc.name,
+        "controller": sc.controller,
+        "t_end_s": float(t_last),
+        "transient_s": float(sc.transient if (s["t"] >= sc.transient).any() else 0.5 * s["t"][-1]),
+        "wall_time_s": round(wall, 2),
+        "d_e_after_transient": _stats(s["d_e"][after]),
+        "d_e_band_m": list(sc.band),
+        "d_e_in_band_from_s": _band_entry(s["t"], s["d_e"], sc.band),
+        "u_tilde_abs_max": float(np.nanmax(np.abs(s["u_tilde"][after]))),
+        "eta_gamma_norm_max": float(np.nanmax(np.linalg.norm(s["eta_gamma"][after], axis=1))),
+        "v_abs_max": float(np.abs(nu[after, 1]).max()),
+        "w_abs_max": float(np.abs(nu[after, 2]).max()),
+        "u_mean": float(nu[after, 0].mean()),
+        "tau_rms": {n: float(np.sqrt(np.mean(tau[after, i] ** 2))) for i, n in enumerate(names) if i not in (1, 2)},
+        "tau_peak": {n: float(np.abs(tau[:, i]).max()) for i, n in enumerate(names) if i not in (1, 2)},
+        "tau_peak_after_transient": {n: float(np.abs(tau[after, i]).max()) for i, n in enumerate(names) if i not in (1, 2)},
+        "min_a1_over_de": float(np.nanmin(s["a1_over_de"])),
+        "min_ae_over_de": float(np.nanmin(s["ae_over_de"])),
+        "min_cos_gamma": float(np.nanmin(s["cos_gamma"])),
+        "invariant_violations": int(violations),
+        "estimates_outside_E1": int(e1_violations),
+        "faults": faults[:10],
+        "n_faults": len(faults),
+        "sigma_final": float(state.sigma),
+        "sigma_dot_max": float(np.abs(s["sigma_dot"]).max()),
+    }
+    if sc.path == "spiral":
+        r = np.hypot(s["eta"][after, 0], s["eta"][after, 1])
+        m["track_radius_m"] = _stats(r)
+    else:
+        m["distance_to_last_waypoint_m"] = float(np.linalg.norm(s["eta"][-1, :3] - p_end)) if p_end is not None else None
+    return m
+
+
+def _band_entry(t, de, band):
+    """Time from which d_e stays inside the band to the end of the run (None if it ends outside)."""
+    inside = (de >= band[0]) & (de <= band[1])
+    if not inside[-1]:
+        return None
+    out = np.flatnonzero(~inside)
+    return float(t[out[-1] + 1]) if out.size else 0.0
+
+
+# -- the scenarios ----------------------------------------------------------------
+_DISS = "dissertation"
+_REC = "recommended default (spec)"
+
+SCENARIOS: dict[str, Scenario] = {}
+
+
+def _add(sc: Scenario) -> None:
+    SCENARIOS[sc.name] = sc
+
+
+_add(Scenario(
+    "U-OFF", "Section 7.1.1: off-line spiral (7.1), sin(t) on every DOF, Bogacki-Shampine h = 1 ms",
+    UnderactuatedGains.u_off(), (-50.0, -2.0, 0.0, 0.0, 0.0, math.pi / 2), 700.0, integrator="bs3",
+    disturbance=u_off_disturbance(), path="spiral",
+    provenance={"path (7.1), gains delta/k1/c_u/K2/K3/Gamma3/Gamma4, speed profile, sin(t) disturbance, ode3": _DISS,
+                "vehicle (surrogate), step 1 ms, duration 700 s, start pose, Gamma1/gamma2/eps/bounds, +-20 % estimates": _REC}))
+_add(Scenario(
+    "U-ON", "Section 7.1.2: Table 7.1 fed on-line into the B-spline window (W = 7), disturbances from 100 s, Euler h = 1 ms",
+    UnderactuatedGains.u_on(), (-2.0, 50.0, 0.4, 0.0, 0.0, 0.0), 1310.0, integrator="euler",
+    disturbance=u_on_disturbance(), disturbance_bound=(1.0, 1.0, 2.0, 0.0, 0.0, 1.0), path="table7.1",
+    band=(0.1, 0.27),
+    provenance={"way-points (x_3 = 17.10 typo fixed), W = 7, gains, speed profile, disturbances from 100 s, ode1": _DISS,
+                "vehicle (surrogate), step 1 ms, chord start velocity, feed schedule, start pose, bounds (2 N heave)": _REC}))
+_add(replace(SCENARIOS["U-ON"], name="U-ON-CURRENT", current_ned=(0.0, 0.2, 0.0),
+             description="U-ON with a constant 0.2 m/s ocean current towards east (crosswise to the initial track)",
+             provenance={"current": "beyond the dissertation"}))
+_add(replace(SCENARIOS["U-ON"], name="U-ON-PARAM30", estimate_error=0.3,
+             description="U-ON with +-30 % error in the initial parameter estimates",
+             provenance={"estimate error": "beyond the dissertation"}))
+_add(replace(SCENARIOS["U-ON"], name="U-ON-ILOS", controller="ilos",
+             description="U-ON path and disturbances followed by the ILOS + PID baseline",
+             provenance={"controller": "baseline, beyond the dissertation"}))
+_add(replace(SCENARIOS["U-ON-CURRENT"], name="U-ON-CURRENT-ILOS", controller="ilos",
+             description="U-ON-CURRENT followed by the ILOS + PID baseline",
+             provenance={"controller": "baseline, beyond the dissertation"}))
+
+
+def scenario(name: str) -> Scenario:
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}") from None
