@@ -22,7 +22,7 @@ import numpy as np
 
 from ..control import BacksteppingController, PlannedPath, SpiralPath, UnderactuatedGains
 from ..planner import StreamingPlanner, table_7_1
-from ..vehicle_sim import Simulator, load_preset
+from ..vehicle_sim import SimulationError, Simulator, load_preset
 from ..vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
 
 __all__ = ["Scenario", "RunResult", "OnlineFeeder", "SCENARIOS", "run", "scenario"]
@@ -126,7 +126,7 @@ def make_controller(sc: Scenario, lumped: dict):
     if sc.controller == "ilos":
         from ..control.ilos import ILOSController
 
-        return ILOSController.for_vehicle(lumped, sc.gains.speed)
+        return ILOSController.for_vehicle(lumped, sc.gains.speed, delta_speed=sc.gains.delta)
     raise ValueError(f"unknown controller {sc.controller!r}")
 
 
@@ -171,12 +171,16 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
                 e1_violations += 1
             pd = ref.at(min(state.sigma, ref.sigma_range[1]))[0]
             rows.append((t, *x, *tau, d.d_e, d.u_tilde, *d.eta_gamma, state.sigma, d.sigma_dot, d.u0, d.u_d, *pd,
-                         d.a1_over_de, d.ae_over_de, *d.cos_gamma))
+                         d.a1_over_de, d.ae_over_de, *d.cos_gamma, path_distance(ref, x[:3], state.sigma)))
             if progress is not None and t - last_progress >= 10.0:
                 last_progress = t
                 progress(t, {"d_e": d.d_e, "sigma": state.sigma, "sigma_end": ref.sigma_range[1]})
-        for _ in range(n_sub):
-            sim.step(tau, hp)
+        try:
+            for _ in range(n_sub):
+                sim.step(tau, hp)
+        except SimulationError as e:
+            faults.append((round(t, 4), f"plant: {e}"))
+            break
         if d.at_end and getattr(ref, "final", False) and d.d_e < sc.gains.delta + 0.05:
             break
         if len(faults) > 100:
@@ -189,7 +193,7 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
 
 _COLS = (["t"] + [f"eta{i}" for i in range(6)] + [f"nu{i}" for i in range(6)] + [f"tau{i}" for i in range(6)]
          + ["d_e", "u_tilde", "phi", "gamma1", "gamma2", "sigma", "sigma_dot", "u0", "u_d", "xd", "yd", "zd",
-            "a1_over_de", "ae_over_de", "cos_gamma1", "cos_gamma2"])
+            "a1_over_de", "ae_over_de", "cos_gamma1", "cos_gamma2", "path_error"])
 
 
 def _series(a: np.ndarray) -> dict:
@@ -198,7 +202,30 @@ def _series(a: np.ndarray) -> dict:
             "u_tilde": c["u_tilde"], "eta_gamma": np.column_stack([c["phi"], c["gamma1"], c["gamma2"]]),
             "sigma": c["sigma"], "sigma_dot": c["sigma_dot"], "u0": c["u0"], "u_d": c["u_d"],
             "p_d": np.column_stack([c["xd"], c["yd"], c["zd"]]), "a1_over_de": c["a1_over_de"],
-            "ae_over_de": c["ae_over_de"], "cos_gamma": np.column_stack([c["cos_gamma1"], c["cos_gamma2"]])}
+            "ae_over_de": c["ae_over_de"], "cos_gamma": np.column_stack([c["cos_gamma1"], c["cos_gamma2"]]),
+            "path_error": c["path_error"]}
+
+
+def path_distance(ref, pos, sigma0: float, iters: int = 4) -> float:
+    """Distance from the vehicle to the closest point of the path near sigma0 (Newton on
+    (p_d(s) - p) . p_d'(s) = 0): the cross-track error, comparable across controllers."""
+    lo, hi = ref.sigma_range
+    s = min(max(sigma0, lo), hi)
+    for _ in range(iters):
+        pd, t, a = ref.at(s)
+        dx, dy, dz = pd[0] - pos[0], pd[1] - pos[1], pd[2] - pos[2]
+        f = dx * t[0] + dy * t[1] + dz * t[2]
+        fp = t[0] * t[0] + t[1] * t[1] + t[2] * t[2] + dx * a[0] + dy * a[1] + dz * a[2]
+        if fp <= 0:
+            break
+        s = min(max(s - f / fp, lo), hi)
+    pd = ref.at(s)[0]
+    return math.dist(pd, pos[:3])
+
+
+def _nanmin(x):
+    x = np.asarray(x, float)
+    return float(np.nanmin(x)) if np.isfinite(x).any() else None
 
 
 def _stats(x: np.ndarray) -> dict:
@@ -223,6 +250,7 @@ def _metrics(sc, s, faults, violations, e1_violations, wall, t_last, ref, state)
         "transient_s": float(sc.transient if (s["t"] >= sc.transient).any() else 0.5 * s["t"][-1]),
         "wall_time_s": round(wall, 2),
         "d_e_after_transient": _stats(s["d_e"][after]),
+        "path_error_after_transient": _stats(s["path_error"][after]),
         "d_e_band_m": list(sc.band),
         "d_e_in_band_from_s": _band_entry(s["t"], s["d_e"], sc.band),
         "u_tilde_abs_max": float(np.nanmax(np.abs(s["u_tilde"][after]))),
@@ -233,9 +261,9 @@ def _metrics(sc, s, faults, violations, e1_violations, wall, t_last, ref, state)
         "tau_rms": {n: float(np.sqrt(np.mean(tau[after, i] ** 2))) for i, n in enumerate(names) if i not in (1, 2)},
         "tau_peak": {n: float(np.abs(tau[:, i]).max()) for i, n in enumerate(names) if i not in (1, 2)},
         "tau_peak_after_transient": {n: float(np.abs(tau[after, i]).max()) for i, n in enumerate(names) if i not in (1, 2)},
-        "min_a1_over_de": float(np.nanmin(s["a1_over_de"])),
-        "min_ae_over_de": float(np.nanmin(s["ae_over_de"])),
-        "min_cos_gamma": float(np.nanmin(s["cos_gamma"])),
+        "min_a1_over_de": _nanmin(s["a1_over_de"]),
+        "min_ae_over_de": _nanmin(s["ae_over_de"]),
+        "min_cos_gamma": _nanmin(s["cos_gamma"]),
         "invariant_violations": int(violations),
         "estimates_outside_E1": int(e1_violations),
         "faults": faults[:10],
