@@ -109,6 +109,93 @@ def cmd_demo(args) -> int:
     return rc
 
 
+def cmd_sim(args) -> int:
+    import json
+    from dataclasses import replace
+
+    from .scenarios import SCENARIOS, monte_carlo, run, scenario
+
+    names = list(SCENARIOS) + ["F-NOM", "F-GESO"]
+    if args.list or not args.scenario:
+        for n in names:
+            desc = SCENARIOS[n].description if n in SCENARIOS else (
+                "App. 9.1.1: fully actuated, vertical manoeuvre then the quintic path of Table 9.1" if n == "F-NOM"
+                else "App. 9.1.2: F-NOM with surge/yaw disturbance from 300 s, run with and without the GESO")
+            print(f"{n:20s} {desc}")
+        return 0
+    if args.scenario not in names:
+        print(f"auvmission sim: error: unknown scenario {args.scenario!r}; choose one of {', '.join(names)}",
+              file=sys.stderr)
+        return 2
+    out = FsPath(args.out_dir) / args.scenario
+    out.mkdir(parents=True, exist_ok=True)
+    from .plots import have_matplotlib
+
+    plot = args.plot and have_matplotlib()
+    if args.scenario in ("F-NOM", "F-GESO"):
+        return _sim_fully_actuated(args, out, plot)
+    sc = scenario(args.scenario)
+    if args.monte_carlo:
+        res = monte_carlo(args.scenario, args.monte_carlo, args.t_end or 250.0, workers=args.workers)
+        (out / "monte-carlo.json").write_text(json.dumps(res, indent=2) + "\n")
+        for c, r in res["results"].items():
+            logs.event("monte_carlo", controller=c, runs=r["runs"], faults=r["faults"],
+                       path_error_mean=r["path_error_mean"]["mean"], path_error_max=r["path_error_max"]["max"],
+                       d_e_max=r["d_e_max"]["max"])
+        return 0
+    if args.rate:
+        from ..control.sampled import admissible_gains
+        from ..vehicle_sim import load_preset
+
+        gains, rep = admissible_gains(sc.gains, load_preset(sc.preset).lumped(), args.rate, sc.disturbance_bound)
+        logs.event("rate_check", detail=rep.explain().replace("\n", " |"))
+        sc = replace(sc, gains=gains, h_control=1.0 / args.rate, h_plant=min(sc.h_plant, 1.0 / args.rate),
+                     integrator="rk4")
+
+    def progress(t, d):
+        logs.event("progress", scenario=sc.name, t_s=round(t, 1), sigma=round(d["sigma"], 3),
+                   sigma_end=d["sigma_end"], d_e=d["d_e"])
+
+    res = run(sc, t_end=args.t_end, progress=progress)
+    paths = res.save(out)
+    m = res.metrics
+    logs.event("sim_done", scenario=sc.name, wall_s=m["wall_time_s"], t_end=m["t_end_s"],
+               d_e_mean=m["d_e_after_transient"]["mean"], d_e_max=m["d_e_after_transient"]["max"],
+               path_error_mean=m["path_error_after_transient"]["mean"], faults=m["n_faults"], **paths)
+    if plot:
+        from .plots import plot_underactuated
+
+        for f in plot_underactuated(out, res.series, sc.name):
+            logs.event("plot_written", file=f)
+    return 0 if m["n_faults"] == 0 else 1
+
+
+def _sim_fully_actuated(args, out, plot) -> int:
+    import json
+
+    from .fa_scenarios import run_fully_actuated
+
+    variants = [(args.scenario, None)] if args.scenario == "F-NOM" else [("F-GESO", False), ("F-GESO", True)]
+    metrics = {}
+    for name, geso in variants:
+        r = run_fully_actuated(name, geso, t_end=args.t_end or 650.0)
+        key = name if geso is None else f"{name}-{'with' if geso else 'without'}-geso"
+        metrics[key] = r.metrics
+        sub = out / key
+        sub.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(sub / "series.npz", **r.series)
+        logs.event("sim_done", scenario=key, rms_position_error_m=r.metrics["rms_position_error_m_after_300s"],
+                   rms_attitude_error_rad=r.metrics["rms_attitude_error_rad_after_300s"],
+                   wall_s=r.metrics["wall_time_s"])
+        if plot:
+            from .plots import plot_fully_actuated
+
+            for f in plot_fully_actuated(sub, r.series, key):
+                logs.event("plot_written", file=f)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="auvmission",
@@ -130,6 +217,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--global-sigma", action="store_true",
                    help="quintic only: solve in absolute sigma as printed in the dissertation (ill-conditioned)")
     p.set_defaults(func=cmd_plan)
+
+    m = sub.add_parser("sim", help="run a dissertation scenario (U-OFF, U-ON, F-NOM, F-GESO and variants)",
+                       description="Run a closed-loop scenario; writes metrics.json, series.npz/csv and, with the "
+                       "plot extra, figures like the dissertation's 7.1-7.10 / 9.2-9.7.")
+    m.add_argument("scenario", nargs="?", help="scenario name (see --list)")
+    m.add_argument("--list", action="store_true", help="list the scenarios")
+    m.add_argument("--t-end", type=_positive, help="stop after this simulated time (s)")
+    m.add_argument("--out-dir", default="runs", help="output directory (default runs/)")
+    m.add_argument("--no-plot", dest="plot", action="store_false", help="skip the figures")
+    m.add_argument("--rate", type=_positive,
+                   help="run the controller at this rate (Hz) with zero-order hold and admissible gains")
+    m.add_argument("--monte-carlo", type=int, metavar="SEEDS", help="random parameter-error batch, both controllers")
+    m.add_argument("--workers", type=int, default=2, help="processes for --monte-carlo (default 2)")
+    m.set_defaults(func=cmd_sim)
 
     d = sub.add_parser("demo", help="plan the chapter-7 spiral (Table 7.1) and write CSV and figure")
     d.add_argument("--out-dir", default="runs/demo", help="output directory (default runs/demo)")

@@ -331,3 +331,39 @@ def scenario(name: str) -> Scenario:
         return SCENARIOS[name]
     except KeyError:
         raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}") from None
+
+
+def monte_carlo(name: str, seeds: int = 50, t_end: float = 250.0, spread: float = 0.3, workers: int = 2,
+                controllers=("backstepping", "ilos")) -> dict:
+    """d_e and path-distance statistics over random parameter errors, per controller.
+
+    Seed k draws independent relative errors uniform in [-spread, spread] for the
+    19 nominal parameters both controllers believe; the plant keeps the preset.
+    """
+    import multiprocessing as mp
+
+    jobs = [(name, c, k, t_end, spread) for c in controllers for k in range(seeds)]
+    ctx = mp.get_context("fork")
+    with ctx.Pool(max(1, workers)) as pool:
+        results = pool.map(_mc_job, jobs)
+    out = {}
+    for c in controllers:
+        rows = [r for r in results if r["controller"] == c]
+        de_max = np.array([r["d_e_max"] for r in rows])
+        pe = np.array([r["path_error_mean"] for r in rows])
+        pe_max = np.array([r["path_error_max"] for r in rows])
+        out[c] = {"runs": len(rows), "faults": int(sum(r["faults"] > 0 for r in rows)),
+                  "d_e_max": _stats(de_max), "path_error_mean": _stats(pe), "path_error_max": _stats(pe_max)}
+    return {"scenario": name, "seeds": seeds, "t_end_s": t_end, "spread": spread, "results": out}
+
+
+def _mc_job(job):
+    name, ctrl, seed, t_end, spread = job
+    rng = np.random.default_rng(seed)
+    sc = replace(scenario(name), controller=ctrl, estimate_error=0.0)
+    err = rng.uniform(-spread, spread, 19)
+    r = run(sc, t_end=t_end, lumped_error=err)
+    m = r.metrics
+    return {"controller": ctrl, "seed": seed, "d_e_max": m["d_e_after_transient"]["max"],
+            "path_error_mean": m["path_error_after_transient"]["mean"],
+            "path_error_max": m["path_error_after_transient"]["max"], "faults": m["n_faults"]}
