@@ -196,12 +196,87 @@ def _sim_fully_actuated(args, out, plot) -> int:
     return 0
 
 
+def _service_config(args, sitl: bool):
+    from .config import DEFAULTS, load_config
+
+    import copy
+
+    base = copy.deepcopy(DEFAULTS)
+    if sitl:
+        base["mavlink"]["listen"] = "127.0.0.1:14550"
+    over = list(args.set or [])
+    if args.listen:
+        over.append({"mavlink": {"listen": args.listen}})
+    if getattr(args, "speedup", None) is not None:
+        over.append({"sitl": {"speedup": float(args.speedup)}})
+    if args.tlog is not None:
+        over.append({"mavlink": {"tlog": args.tlog}})
+    if args.store is not None:
+        over.append({"store": {"path": args.store}})
+    if getattr(args, "disturbance", None):
+        over.append({"sitl": {"disturbance": args.disturbance}})
+    if args.rate:
+        over.append({"control": {"rate_hz": float(args.rate)}})
+    return load_config(args.config, over, base)
+
+
+def cmd_serve(args, sitl: bool = False) -> int:
+    import signal
+
+    from .app import Service
+    from .config import ConfigError
+    from .link import UdpLink
+    from .sitl import SitlBackend
+    from .store import MissionStore
+
+    try:
+        cfg = _service_config(args, sitl)
+    except ConfigError as e:
+        print(f"auvmission: configuration error: {e}", file=sys.stderr)
+        return 2
+    logs.setup(args.log_level or cfg["log"]["level"])
+    s = cfg["sitl"]
+    try:
+        backend = SitlBackend(cfg["vehicle"]["preset"], s["integrator"], s["plant_step"], s["disturbance"],
+                              s["current"], s["start"], s["seed"])
+        if cfg["mavlink"]["tlog"]:
+            FsPath(cfg["mavlink"]["tlog"]).parent.mkdir(parents=True, exist_ok=True)
+        link = UdpLink(cfg["mavlink"]["listen"], cfg["mavlink"]["sysid"], cfg["mavlink"]["compid"],
+                       cfg["mavlink"]["tlog"] or None)
+    except (OSError, ValueError) as e:
+        print(f"auvmission: cannot start: {e}", file=sys.stderr)
+        return 2
+    speedup = s["speedup"]
+    svc = Service(cfg, backend, link, MissionStore(cfg["store"]["path"] or None), realtime=speedup > 0, speedup=speedup)
+
+    def stop(signum, frame):
+        logs.event("signal", name=signal.Signals(signum).name)
+        svc.running = False
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    demo = None
+    if getattr(args, "demo", False):
+        from .demo import DemoClient
+
+        demo = DemoClient(svc, f"{link.address[0]}:{link.address[1]}")
+        demo.start()
+    try:
+        svc.run(max_sim_time=getattr(args, "max_time", None))
+    finally:
+        svc.shutdown()
+    if demo is not None:
+        demo.join(5.0)
+        return 0 if demo.ok else 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="auvmission",
         description="MAVLink mission-execution service for underactuated AUVs: on-line path planning "
         "(cubic B-spline / quintic sliding window) and robust adaptive path following.")
-    ap.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    ap.add_argument("--log-level", choices=["debug", "info", "warning", "error"], help="log level (default info)")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("plan", help="plan a mission file (QGC WPL 110 or CSV) into a sampled C2 path",
@@ -232,6 +307,35 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--workers", type=int, default=2, help="processes for --monte-carlo (default 2)")
     m.set_defaults(func=cmd_sim)
 
+    def service_opts(sp, sitl):
+        sp.add_argument("--config", help="service configuration TOML (see README, 'Configuration')")
+        sp.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="override one configuration value (TOML syntax), repeatable")
+        sp.add_argument("--listen", help="UDP address the vehicle binds, HOST:PORT "
+                        f"(default {'127.0.0.1' if sitl else '0.0.0.0'}:14550)")
+        sp.add_argument("--rate", type=_positive, help="control rate in Hz (default 50; gains are made admissible)")
+        sp.add_argument("--tlog", help="write a MAVLink telemetry log (.tlog) here")
+        sp.add_argument("--store", help="file that persists the mission (default auvmission-mission.json)")
+
+    sv = sub.add_parser("serve", help="run the mission-execution service in real time",
+                        description="Run the service: MAVLink over UDP, mission protocol, planner window, "
+                        "controller at a fixed rate. The vehicle backend is the in-process SITL model "
+                        "(the Zenoh thruster/simulator backends are not implemented yet).")
+    service_opts(sv, False)
+    sv.set_defaults(func=lambda a: cmd_serve(a, sitl=False))
+
+    st = sub.add_parser("sitl", help="run the service with the simulated vehicle (software in the loop)",
+                        description="The service with the simulated 6-DOF vehicle. --demo uploads the chapter-7 "
+                        "spiral mission (Table 7.1) through its own MAVLink client, arms, starts it and prints "
+                        "progress until the mission is complete.")
+    service_opts(st, True)
+    st.add_argument("--speedup", type=float, help="simulated seconds per wall second; 0 = as fast as possible "
+                    "(lockstep). Default 1, or 0 with --demo")
+    st.add_argument("--demo", action="store_true", help="upload and run the built-in Table 7.1 mission")
+    st.add_argument("--disturbance", choices=["none", "u-on"], help="SITL disturbances (u-on: section 7.1.2)")
+    st.add_argument("--max-time", type=_positive, help="stop after this much simulated time (s)")
+    st.set_defaults(func=lambda a: cmd_serve(a, sitl=True))
+
     d = sub.add_parser("demo", help="plan the chapter-7 spiral (Table 7.1) and write CSV and figure")
     d.add_argument("--out-dir", default="runs/demo", help="output directory (default runs/demo)")
     d.set_defaults(func=cmd_demo)
@@ -240,7 +344,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    logs.setup(args.log_level)
+    if getattr(args, "demo", False) and args.command == "sitl":
+        if args.speedup is None:
+            args.speedup = 0.0
+        if args.store is None:
+            args.store = "runs/demo/mission.json"
+        if args.tlog is None:
+            args.tlog = "runs/demo/demo.tlog"
+    logs.setup(args.log_level or "info")
     return args.func(args)
 
 

@@ -35,7 +35,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from .mission import GLOBAL_FRAMES, MissionError, MissionItem, validate_item
 
-__all__ = ["MissionProtocol", "Send", "MissionCommitted", "SetCurrent", "Status", "plan_id",
+__all__ = ["MissionProtocol", "item_to_message", "Send", "MissionCommitted", "SetCurrent", "Status", "plan_id",
            "ITEM_TIMEOUT", "PROTOCOL_TIMEOUT", "MAX_RETRIES"]
 
 ITEM_TIMEOUT = 0.25  # s, vehicle waiting for an item (spec; QGC _retryTimeoutMilliseconds)
@@ -82,6 +82,24 @@ def plan_id(items) -> int:
     return crc or 1
 
 
+def item_to_message(item: MissionItem, seq: int, sysid: int, compid: int, legacy: bool = False,
+                    local_int_scale: float = 1e4):
+    """MISSION_ITEM_INT (or legacy MISSION_ITEM) for an item; the x/y encoding of the module docstring."""
+    if legacy:
+        return mav.MAVLink_mission_item_message(sysid, compid, seq, item.frame, item.command, item.current,
+                                                item.autocontinue, item.param1, item.param2, item.param3,
+                                                item.param4, item.x, item.y, item.z, mav.MAV_MISSION_TYPE_MISSION)
+    if item.frame in GLOBAL_FRAMES:
+        x, y = round(item.x * 1e7), round(item.y * 1e7)
+    elif item.frame == mav.MAV_FRAME_LOCAL_NED:
+        x, y = round(item.x * local_int_scale), round(item.y * local_int_scale)
+    else:
+        x, y = round(item.x), round(item.y)
+    return mav.MAVLink_mission_item_int_message(sysid, compid, seq, item.frame, item.command, item.current,
+                                                item.autocontinue, item.param1, item.param2, item.param3,
+                                                item.param4, x, y, item.z, mav.MAV_MISSION_TYPE_MISSION)
+
+
 @dataclass
 class _Transfer:
     kind: str  # "upload" or "download"
@@ -120,19 +138,7 @@ class MissionProtocol:
         return Send(t.peer, cls(t.sysid, t.compid, t.next_seq, mav.MAV_MISSION_TYPE_MISSION))
 
     def item_message(self, item: MissionItem, seq: int, sysid: int, compid: int, legacy: bool):
-        if legacy:
-            return mav.MAVLink_mission_item_message(sysid, compid, seq, item.frame, item.command, item.current,
-                                                    item.autocontinue, item.param1, item.param2, item.param3,
-                                                    item.param4, item.x, item.y, item.z, mav.MAV_MISSION_TYPE_MISSION)
-        if item.frame in GLOBAL_FRAMES:
-            x, y = round(item.x * 1e7), round(item.y * 1e7)
-        elif item.frame == mav.MAV_FRAME_LOCAL_NED:
-            x, y = round(item.x * self.local_int_scale), round(item.y * self.local_int_scale)
-        else:
-            x, y = round(item.x), round(item.y)
-        return mav.MAVLink_mission_item_int_message(sysid, compid, seq, item.frame, item.command, item.current,
-                                                    item.autocontinue, item.param1, item.param2, item.param3,
-                                                    item.param4, x, y, item.z, mav.MAV_MISSION_TYPE_MISSION)
+        return item_to_message(item, seq, sysid, compid, legacy, self.local_int_scale)
 
     def _decode(self, msg, seq: int) -> MissionItem:
         if msg.get_type() == "MISSION_ITEM_INT":

@@ -20,41 +20,13 @@ from typing import Callable
 
 import numpy as np
 
-from ..control import BacksteppingController, PlannedPath, SpiralPath, UnderactuatedGains
-from ..planner import StreamingPlanner, table_7_1
+from ..control import BacksteppingController, SpiralPath, UnderactuatedGains
+from ..planner import table_7_1
+from .feeder import WaypointFeeder
 from ..vehicle_sim import SimulationError, Simulator, load_preset
 from ..vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
 
-__all__ = ["Scenario", "RunResult", "OnlineFeeder", "SCENARIOS", "run", "scenario"]
-
-
-class OnlineFeeder:
-    """Feeds way-points into the streaming planner as the path variable advances.
-
-    The first W + 1 way-points are known at t = 0; way-point k + W is pushed
-    when sigma crosses k (spec 8.2), so the committed path stays at least one
-    segment ahead of sigma. After the last way-point the planner is finished
-    and the path becomes final.
-    """
-
-    def __init__(self, waypoints: np.ndarray, kind: str = "bspline", window: int = 7):
-        self.q = np.asarray(waypoints, float)
-        self.window = window
-        self.planner = StreamingPlanner(kind, window)
-        self.ref = PlannedPath(self.planner.path)
-        self._next = 0
-        self._push(min(window + 1, len(self.q)))
-
-    def _push(self, upto: int) -> None:
-        while self._next < upto:
-            self.planner.push(self.q[self._next])
-            self._next += 1
-        if self._next == len(self.q) and not self.planner.finished:
-            self.planner.finish()
-            self.ref.final = True
-
-    def update(self, sigma: float) -> None:
-        self._push(min(int(math.floor(sigma)) + self.window + 1, len(self.q)))
+__all__ = ["Scenario", "RunResult", "SCENARIOS", "run", "scenario", "monte_carlo", "path_distance"]
 
 
 @dataclass(frozen=True)
@@ -115,7 +87,7 @@ def _reference(sc: Scenario):
     if sc.path == "spiral":
         return SpiralPath(), None
     if sc.path == "table7.1":
-        feeder = OnlineFeeder(table_7_1(), "bspline", 7)
+        feeder = WaypointFeeder(table_7_1(), "bspline", 7)
         return feeder.ref, feeder
     raise ValueError(f"unknown path {sc.path!r}")
 

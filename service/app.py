@@ -1,0 +1,558 @@
+"""The mission-execution service: link, protocol, store, executor, modes, telemetry,
+and the fixed-rate control loop.
+
+Three rooms as in ArduPilot: the mission *protocol* (``protocol.py``, sans-I/O),
+mission *storage and execution* (``store.py``, ``executor.py``) and the *link*
+(``link.py``). This module wires them and owns the vehicle state: armed, mode
+(MANUAL / HOLD / AUTO, our own custom_mode numbers 0 / 1 / 2: the service does
+not claim to be ArduPilot or PX4, HEARTBEAT.autopilot = GENERIC), home.
+
+Timing: the control law runs every 1/rate_hz on a monotonic clock; between
+ticks the loop waits on the socket, so protocol traffic is handled in the gaps
+and never delays a tick by more than one message's handling. Lateness of each
+tick (jitter) and overruns are measured and published. In SITL the plant is
+advanced by one period per tick; ``speedup`` N runs N times faster than real
+time, 0 as fast as possible (lockstep), deterministically.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import time
+from collections import deque
+from dataclasses import replace
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from ..control import UnderactuatedGains
+from ..control.sampled import admissible_gains, check
+from . import logs
+from .executor import Completed, ExecutionError, Executor, Fault, ItemReached
+from .geodesy import Home, ned_to_geodetic
+from .mission import MissionError
+from .protocol import MissionCommitted, MissionProtocol, Send, SetCurrent, Status
+from .store import MissionStore, StoreError
+
+__all__ = ["Service", "MANUAL", "HOLD", "AUTO", "MODE_NAMES", "build_gains"]
+
+MANUAL, HOLD, AUTO = 0, 1, 2
+MODE_NAMES = {MANUAL: "MANUAL", HOLD: "HOLD", AUTO: "AUTO"}
+PEER_TIMEOUT = 30.0
+VERSION = (0, 1, 0)
+
+
+def build_gains(cfg: dict, lumped: dict) -> tuple[UnderactuatedGains, str]:
+    """The configured gain set, made admissible for the control rate (only lowered where needed)."""
+    c = cfg["control"]
+    base = UnderactuatedGains.u_on()
+    g = replace(base, delta=c["delta"], k1=c["k1"], c_u=c["c_u"], K2=tuple(c["k2"]), K3=tuple(c["k3"]),
+                speed=replace(base.speed, u0=c["speed"]))
+    rep = check(g, lumped, c["rate_hz"], c["disturbance_bound"])
+    if rep.admissible:
+        return g, rep.explain()
+    g2, rep2 = admissible_gains(g, lumped, c["rate_hz"], c["disturbance_bound"])
+    return g2, "configured gains lowered for the control rate:\n" + rep.explain() + "\nnow:\n" + rep2.explain()
+
+
+class _Jitter:
+    def __init__(self, n: int = 3000):
+        self.samples = deque(maxlen=n)
+        self.overruns = 0
+        self.ticks = 0
+
+    def add(self, lateness: float, busy: float, period: float) -> None:
+        self.samples.append(lateness)
+        self.ticks += 1
+        if busy > period:
+            self.overruns += 1
+
+    def stats(self) -> dict:
+        if not self.samples:
+            return {"median_ms": 0.0, "p99_ms": 0.0, "max_ms": 0.0, "overruns": self.overruns, "ticks": self.ticks}
+        a = np.array(self.samples) * 1e3
+        return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max()),
+                "overruns": self.overruns, "ticks": self.ticks}
+
+
+class Service:
+    def __init__(self, cfg: dict, backend, link, store: MissionStore | None = None, realtime: bool = True,
+                 speedup: float = 1.0, clock=time.monotonic):
+        self.cfg, self.backend, self.link = cfg, backend, link
+        self.store = store or MissionStore(None)
+        self.clock = clock
+        self.realtime, self.speedup = realtime, speedup
+        m = cfg["mavlink"]
+        self.sysid, self.compid = m["sysid"], m["compid"]
+        items, home, problem = self.store.load()
+        if problem:
+            logs.event("store_problem", logging.ERROR, detail=problem)
+        h = cfg["home"]
+        self.home = home or Home(h["lat"], h["lon"], h["alt"])
+        self.protocol = MissionProtocol(self.sysid, self.compid, items, m["max_items"], m["local_int_scale"],
+                                        clear_guard=self._clear_guard)
+        lumped = backend.params.lumped()
+        self.gains, gain_report = build_gains(cfg, lumped)
+        for line in gain_report.splitlines():
+            logs.event("gains", detail=line.strip())
+        self.period = 1.0 / cfg["control"]["rate_hz"]
+        self.executor = Executor(lumped, self.gains, cfg["control"]["disturbance_bound"], cfg["control"]["window"],
+                                 cfg["control"]["planner"])
+        self.executor.items, self.executor.home = items, self.home
+        self.armed, self.mode = False, HOLD
+        self.mission_state = mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION
+        self.peers: dict = {}
+        self.t = 0.0  # vehicle (sim) time
+        self.boot = clock()
+        self.jitter = _Jitter()
+        self.tau = np.zeros(6)
+        self.fault: str | None = None
+        self.running = True
+        self._next_tm: dict = {}
+        self.rates = dict(cfg["telemetry"])
+        self.reached: list[int] = []
+        self._tm_errors: set = set()
+        logs.event("service_start", sysid=self.sysid, listen=f"{link.address[0]}:{link.address[1]}",
+                   rate_hz=cfg["control"]["rate_hz"], mission_items=len(items), home=f"{self.home.lat},{self.home.lon}")
+
+    # -- outputs ------------------------------------------------------------------
+    def _peers(self):
+        return list(self.peers)
+
+    def broadcast(self, msg) -> None:
+        for p in self._peers():
+            self.link.send(msg, p)
+
+    def status(self, severity: int, text: str) -> None:
+        logs.event("statustext", logging.WARNING if severity <= mav.MAV_SEVERITY_WARNING else logging.INFO, text=text)
+        self.broadcast(mav.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+
+    def _apply(self, actions, peer) -> None:
+        for a in actions:
+            if isinstance(a, Send):
+                self.link.send(a.msg, a.peer)
+            elif isinstance(a, Status):
+                self.status(a.severity, a.text)
+            elif isinstance(a, MissionCommitted):
+                self._mission_committed(a)
+            elif isinstance(a, SetCurrent):
+                self._set_current(a.seq)
+
+    def _mission_committed(self, a: MissionCommitted) -> None:
+        try:
+            self.store.save(a.items, self.home)
+        except StoreError as e:
+            self.status(mav.MAV_SEVERITY_ERROR, "mission NOT persisted (see log)")
+            logs.event("store_error", logging.ERROR, detail=str(e))
+        eta, _ = self.backend.read_state()
+        try:
+            text = self.executor.update_mission(a.items, self.home, self.t, eta)
+        except (ExecutionError, MissionError) as e:
+            text = f"mission change stopped execution: {e}"
+            self._hold()
+        if text:
+            self.status(mav.MAV_SEVERITY_NOTICE, text)
+        if not self.executor.running:
+            self.mission_state = mav.MISSION_STATE_NOT_STARTED if a.items else mav.MISSION_STATE_NO_MISSION
+            if not a.items:
+                self.executor.current_seq = 0
+        self._send_mission_current()
+
+    def _set_current(self, seq: int) -> None:
+        eta, _ = self.backend.read_state()
+        err = self.executor.set_current(seq, self.t, eta)
+        if err:
+            self.status(mav.MAV_SEVERITY_WARNING, f"MISSION_SET_CURRENT {seq}: {err}")
+        self._send_mission_current()
+
+    def _clear_guard(self):
+        return "mission running in AUTO (switch to HOLD first)" if self.executor.running and self.mode == AUTO else None
+
+    # -- input ---------------------------------------------------------------------
+    def handle(self, msg, peer, now: float) -> None:
+        name = msg.get_type()
+        if name == "HEARTBEAT":
+            if msg.type != mav.MAV_TYPE_SUBMARINE or msg.get_srcSystem() != self.sysid:
+                self.peers[peer] = now
+            return
+        if name.startswith("MISSION_"):
+            self._apply(self.protocol.receive(msg, peer, now), peer)
+        elif name in ("COMMAND_LONG", "COMMAND_INT"):
+            if msg.target_system in (0, self.sysid):
+                self._command(msg, peer)
+        elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if msg.target_system in (0, self.sysid):
+                self._params(msg, peer)
+
+    def _ack(self, peer, msg, result: int) -> None:
+        self.link.send(mav.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                       msg.get_srcComponent()), peer)
+
+    def _command(self, msg, peer) -> None:
+        c = msg.command
+        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        if msg.get_type() == "COMMAND_INT":
+            p += [msg.x * 1e-7, msg.y * 1e-7, msg.z]
+        else:
+            p += [msg.param5, msg.param6, msg.param7]
+        R = mav
+        if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] == 1:
+                self.armed = True
+                self.status(R.MAV_SEVERITY_INFO, "armed")
+            else:
+                self.armed = False
+                if self.mode == AUTO:
+                    self._hold()
+                self.status(R.MAV_SEVERITY_INFO, "disarmed")
+            return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
+        if c == R.MAV_CMD_MISSION_START:
+            first = int(p[0]) if p[0] and p[0] > 0 else 0
+            return self._ack(peer, msg, self._auto(first))
+        if c == R.MAV_CMD_DO_SET_MODE:
+            if not int(p[0]) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or int(p[1]) not in MODE_NAMES:
+                self.status(R.MAV_SEVERITY_WARNING, f"mode refused: custom mode {p[1]:g} unknown (0 MANUAL, 1 HOLD, 2 AUTO)")
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            mode = int(p[1])
+            if mode == AUTO:
+                return self._ack(peer, msg, self._auto(self.executor.current_seq if self.mission_state !=
+                                                        R.MISSION_STATE_COMPLETE else 0))
+            self.executor.stop()
+            self.mode = mode
+            if self.mission_state == R.MISSION_STATE_ACTIVE:
+                self.mission_state = R.MISSION_STATE_PAUSED
+            self.status(R.MAV_SEVERITY_INFO, f"mode {MODE_NAMES[mode]}")
+            return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
+        if c in (R.MAV_CMD_REQUEST_MESSAGE, R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, R.MAV_CMD_GET_HOME_POSITION):
+            want = {R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: 148, R.MAV_CMD_GET_HOME_POSITION: 242}.get(c, int(p[0]))
+            m = self._requested(want)
+            if m is None:
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
+            return self.link.send(m, peer)
+        if c == R.MAV_CMD_DO_SET_HOME:
+            if self.executor.running:
+                self.status(R.MAV_SEVERITY_WARNING, "home change refused while a mission runs")
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            try:
+                if p[0] == 1:
+                    eta, _ = self.backend.read_state()
+                    self.home = Home(*ned_to_geodetic(self.home, *eta[:3]))
+                else:
+                    self.home = Home(p[4], p[5], p[6])
+            except ValueError as e:
+                self.status(R.MAV_SEVERITY_WARNING, f"home refused: {e}")
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            self.executor.home = self.home
+            try:
+                self.store.save(self.protocol.items, self.home)
+            except StoreError as e:
+                logs.event("store_error", logging.ERROR, detail=str(e))
+            self.status(R.MAV_SEVERITY_INFO, f"home set to {self.home.lat:.7f}, {self.home.lon:.7f}")
+            self.broadcast(self._home_position())
+            return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
+        if c == R.MAV_CMD_DO_CHANGE_SPEED:
+            if not (math.isfinite(p[1]) and 0 < p[1] <= 5.0):
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            self.gains = replace(self.gains, speed=replace(self.gains.speed, u0=float(p[1])))
+            self.executor.base_gains = self.gains
+            if self.executor.running:
+                self.executor.ctrl.gains = replace(self.executor.ctrl.gains, speed=self.gains.speed)
+            return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
+        if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
+            key = _STREAM_BY_ID.get(int(p[0]))
+            if key is None:
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            us = p[1]
+            self.rates[key] = 0.0 if us < 0 else (self.cfg["telemetry"][key] if us == 0 else 1e6 / us)
+            return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
+        return self._ack(peer, msg, R.MAV_RESULT_UNSUPPORTED)
+
+    def _auto(self, first: int) -> int:
+        R = mav
+        if not self.armed:
+            self.status(R.MAV_SEVERITY_WARNING, "AUTO refused: vehicle is disarmed")
+            return R.MAV_RESULT_DENIED
+        if not self.protocol.items:
+            self.status(R.MAV_SEVERITY_WARNING, "AUTO refused: no mission")
+            return R.MAV_RESULT_DENIED
+        eta, _ = self.backend.read_state()
+        try:
+            self.executor.start(self.protocol.items, self.home, self.t, eta, first)
+        except (ExecutionError, MissionError) as e:
+            self.status(R.MAV_SEVERITY_WARNING, f"AUTO refused: {e}")
+            return R.MAV_RESULT_FAILED
+        self.mode, self.fault = AUTO, None
+        self.mission_state = R.MISSION_STATE_ACTIVE
+        self.status(R.MAV_SEVERITY_INFO, f"AUTO: mission started at item {self.executor.current_seq}")
+        self._send_mission_current()
+        return R.MAV_RESULT_ACCEPTED
+
+    def _hold(self) -> None:
+        self.executor.stop()
+        self.mode = HOLD
+
+    # -- parameters (read-only view of the configuration) ---------------------------
+    def _param_list(self):
+        c = self.cfg["control"]
+        return [("CTRL_RATE_HZ", c["rate_hz"]), ("CTRL_U0", self.gains.speed.u0), ("CTRL_DELTA", self.gains.delta),
+                ("CTRL_K1", self.gains.k1), ("CTRL_K31", self.gains.K3[0]), ("PLAN_WINDOW", c["window"]),
+                ("MIS_MAX_ITEMS", self.cfg["mavlink"]["max_items"])]
+
+    def _params(self, msg, peer) -> None:
+        plist = self._param_list()
+        n = len(plist)
+
+        def pv(i):
+            name, v = plist[i]
+            return mav.MAVLink_param_value_message(name.encode(), float(v), mav.MAV_PARAM_TYPE_REAL32, n, i)
+
+        name = msg.get_type()
+        if name == "PARAM_REQUEST_LIST":
+            for i in range(n):
+                self.link.send(pv(i), peer)
+            return
+        pid = msg.param_id.decode(errors="replace").rstrip("\x00") if isinstance(msg.param_id, bytes) else str(msg.param_id).rstrip("\x00")
+        idx = next((i for i, (k, _) in enumerate(plist) if k == pid), None)
+        if name == "PARAM_REQUEST_READ" and msg.param_index >= 0:
+            idx = msg.param_index if msg.param_index < n else None
+        if idx is None:
+            return
+        if name == "PARAM_SET":
+            self.status(mav.MAV_SEVERITY_WARNING, f"{pid} is read-only: set it in the config file")
+        self.link.send(pv(idx), peer)
+
+    # -- messages on request ---------------------------------------------------------
+    def _home_position(self):
+        return mav.MAVLink_home_position_message(round(self.home.lat * 1e7), round(self.home.lon * 1e7),
+                                                 round(self.home.alt * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                                 0.0, 0.0, 0.0, int(self.t * 1e6))
+
+    def _requested(self, msg_id: int):
+        if msg_id == 148:
+            cap = (mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                   | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+            ver = (VERSION[0] << 24) | (VERSION[1] << 16) | (VERSION[2] << 8)
+            return mav.MAVLink_autopilot_version_message(cap, ver, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
+        if msg_id == 242:
+            return self._home_position()
+        if msg_id == 42:
+            return self._mission_current()
+        return None
+
+    # -- telemetry ----------------------------------------------------------------------
+    def _heartbeat(self):
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+        if self.mode == MANUAL:
+            base |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        else:
+            base |= mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode == AUTO:
+            base |= mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        state = mav.MAV_STATE_CRITICAL if self.fault else (mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY)
+        return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_SUBMARINE, mav.MAV_AUTOPILOT_GENERIC, base, self.mode, state, 3)
+
+    def _mission_current(self):
+        total = len(self.protocol.items)
+        seq = min(self.executor.current_seq, max(total - 1, 0))
+        return mav.MAVLink_mission_current_message(seq, total, self.mission_state, 1 if self.mode == AUTO else 0)
+
+    def _send_mission_current(self) -> None:
+        self.broadcast(self._mission_current())
+
+    def telemetry(self, now: float) -> None:
+        if not self.peers:
+            return
+        eta, nu = self.backend.read_state()
+        ms = int(self.t * 1000) & 0xFFFFFFFF
+        gen = {
+            "heartbeat": self._heartbeat,
+            "sys_status": lambda: self._sys_status(),
+            "attitude": lambda: mav.MAVLink_attitude_message(ms, *eta[3:6], *nu[3:6]),
+            "local_position_ned": lambda: mav.MAVLink_local_position_ned_message(ms, *eta[:3], *self._ground_vel(eta, nu)),
+            "global_position_int": lambda: self._global_position(ms, eta, nu),
+            "vfr_hud": lambda: self._vfr_hud(eta, nu),
+            "nav_controller_output": lambda: self._nav_output(eta),
+            "mission_current": self._mission_current,
+            "servo_output_raw": lambda: self._servo(),
+        }
+        for key, rate in self.rates.items():
+            if rate <= 0:
+                continue
+            due = self._next_tm.get(key, 0.0)
+            if now + 1e-9 < due:
+                continue
+            self._next_tm[key] = max(due + 1.0 / rate, now) if due else now + 1.0 / rate
+            try:
+                for m in (self._named(ms) if key == "named_value_float" else [gen[key]()]):
+                    self.broadcast(m)
+            except Exception as e:  # a telemetry bug must not stop the control loop
+                if key not in self._tm_errors:
+                    self._tm_errors.add(key)
+                    logs.event("telemetry_error", logging.ERROR, stream=key, error=repr(e))
+
+    def _ground_vel(self, eta, nu):
+        from ..vehicle_sim.model import J1
+
+        return J1(eta[3:6]) @ nu[:3]
+
+    def _sys_status(self):
+        sensors = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                   | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+        health = sensors if not self.fault else sensors & ~mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        j = self.jitter.stats()
+        load = min(1000, int(1000 * j["median_ms"] / 1e3 / self.period)) if self.realtime else 0
+        return mav.MAVLink_sys_status_message(sensors, sensors, health, load, 0, -1, -1, 0, self.link.bad & 0xFFFF,
+                                              0, 0, 0, 0, 0, 0, 0)
+
+    def _global_position(self, ms, eta, nu):
+        lat, lon, alt = ned_to_geodetic(self.home, *eta[:3])
+        v = self._ground_vel(eta, nu)
+        hdg = round(math.degrees(eta[5]) % 360.0 * 100) % 36000
+        return mav.MAVLink_global_position_int_message(ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                                                       round(-eta[2] * 1000), round(v[0] * 100), round(v[1] * 100),
+                                                       round(v[2] * 100), hdg)
+
+    def _vfr_hud(self, eta, nu):
+        v = self._ground_vel(eta, nu)
+        thr = int(round(100 * float(self.backend.last.normalised[0]))) if len(self.backend.last.normalised) else 0
+        return mav.MAVLink_vfr_hud_message(float(nu[0]), float(math.hypot(v[0], v[1])),
+                                           int(math.degrees(eta[5]) % 360), max(0, min(100, thr)),
+                                           float(self.home.alt - eta[2]), float(-v[2]))
+
+    def _nav_output(self, eta):
+        ex = self.executor
+        d = ex.last if ex.running else None
+        if ex.running and ex.next_wp < len(ex.waypoints):
+            w = np.array(ex.waypoints[ex.next_wp].ned)
+            dx = w - eta[:3]
+            bearing, dist, alt_err = math.degrees(math.atan2(dx[1], dx[0])), float(np.linalg.norm(dx)), float(dx[2])
+        else:
+            bearing = dist = alt_err = 0.0
+        de = float(d.d_e) if d is not None and math.isfinite(d.d_e) else 0.0
+        ut = float(d.u_tilde) if d is not None and math.isfinite(d.u_tilde) else 0.0
+        return mav.MAVLink_nav_controller_output_message(0.0, 0.0, int(round(bearing)) % 360, int(round(bearing)) % 360,
+                                                         min(65535, int(dist)), alt_err, ut, de)
+
+    def _servo(self):
+        n = self.backend.last.normalised
+        pwm = [int(1500 + 400 * max(-1.0, min(1.0, float(v)))) for v in n][:16]
+        pwm += [0] * (16 - len(pwm))
+        return mav.MAVLink_servo_output_raw_message(int(self.t * 1e6) & 0xFFFFFFFF, 0, *pwm)
+
+    def _named(self, ms):
+        d = self.executor.last if self.executor.running else None
+        j = self.jitter.stats()
+        vals = {"jit_p99_ms": j["p99_ms"], "overruns": float(j["overruns"])}
+        if d is not None:
+            vals |= {"d_e": d.d_e, "gamma1": d.eta_gamma[1], "gamma2": d.eta_gamma[2], "u_tilde": d.u_tilde,
+                     "sigma": self.executor.state.sigma, "theta21": float(self.executor.state.scalars[0])}
+        return [mav.MAVLink_named_value_float_message(ms, k[:10].encode(), float(v) if math.isfinite(v) else 0.0)
+                for k, v in vals.items()]
+
+    # -- control -----------------------------------------------------------------------
+    def control_tick(self) -> None:
+        eta, nu = self.backend.read_state()
+        tau = np.zeros(6)
+        if self.mode == AUTO and self.armed and self.executor.running:
+            tau, events = self.executor.step(self.t, eta, nu, self.period)
+            for e in events:
+                if isinstance(e, ItemReached):
+                    self.reached.append(e.seq)
+                    self.broadcast(mav.MAVLink_mission_item_reached_message(e.seq))
+                    self._send_mission_current()
+                    logs.event("item_reached", seq=e.seq, t_s=round(self.t, 2), d_e=self.executor.last.d_e)
+                elif isinstance(e, Fault):
+                    if self.fault != e.reason:
+                        self.status(mav.MAV_SEVERITY_CRITICAL, f"controller fault: {e.reason}; holding")
+                    self.fault = e.reason
+                    self._hold()
+                    tau = np.zeros(6)
+                elif isinstance(e, Completed):
+                    self.mission_state = mav.MISSION_STATE_COMPLETE
+                    self._hold()
+                    self.status(mav.MAV_SEVERITY_INFO, "mission complete: holding")
+                    self._send_mission_current()
+        elif self.mode == HOLD and self.armed:
+            # an underactuated torpedo cannot keep station: no thrust, level the vehicle
+            k = self.executor.base_gains.fallback_rate_gain
+            tau = np.array([0.0, 0.0, 0.0, -k * nu[3], -k * nu[4], -k * nu[5]])
+        self.tau = tau
+        self.backend.apply(tau)
+
+    # -- main loop -----------------------------------------------------------------------
+    def poll(self, timeout: float) -> None:
+        r, _, _ = select.select([self.link], [], [], max(0.0, timeout))
+        if r:
+            now = self.clock()
+            for msg, peer in self.link.receive():
+                try:
+                    self.handle(msg, peer, now)
+                except Exception as e:  # a bad message must never stop the vehicle
+                    logs.event("handler_error", logging.ERROR, msg=msg.get_type(), error=repr(e))
+        for a in self.protocol.tick(self.clock()):
+            self._apply([a], None)
+        stale = [p for p, t in self.peers.items() if self.clock() - t > PEER_TIMEOUT]
+        for p in stale:
+            del self.peers[p]
+
+    def run(self, until=None, max_sim_time: float | None = None) -> None:
+        """Run until ``until()`` is true, a stop was requested, or max_sim_time is reached."""
+        wall_next = self.clock()
+        last_log = 0.0
+        while self.running and not (until and until()):
+            if max_sim_time is not None and self.t >= max_sim_time:
+                break
+            if self.realtime and self.speedup > 0:
+                self.poll(wall_next - self.clock())
+                now = self.clock()
+                if now < wall_next:
+                    continue
+                lateness = now - wall_next
+            else:
+                self.poll(0.0)
+                now, lateness = self.clock(), 0.0
+            t0 = self.clock()
+            self.control_tick()
+            if hasattr(self.backend, "advance"):
+                self.backend.advance(self.period)
+            self.t += self.period
+            self.telemetry(self.t)
+            busy = self.clock() - t0
+            if self.realtime and self.speedup > 0:
+                step = self.period / self.speedup
+                self.jitter.add(lateness, busy, step)
+                wall_next += step
+                if self.clock() - wall_next > 5 * step:  # fell far behind: resynchronise, count it
+                    wall_next = self.clock()
+            if self.t - last_log >= 10.0:
+                last_log = self.t
+                j = self.jitter.stats()
+                logs.event("loop", logging.DEBUG, t_s=round(self.t, 1), mode=MODE_NAMES[self.mode],
+                           jitter_p99_ms=j["p99_ms"], overruns=j["overruns"], rx=self.link.rx, bad=self.link.bad)
+
+    def shutdown(self) -> None:
+        """Stop thrust, persist, close the link."""
+        self.running = False
+        self.executor.stop()
+        try:
+            self.backend.apply(np.zeros(6))
+        except Exception:
+            pass
+        try:
+            self.store.save(self.protocol.items, self.home)
+        except StoreError as e:
+            logs.event("store_error", logging.ERROR, detail=str(e))
+        j = self.jitter.stats()
+        logs.event("service_stop", t_s=round(self.t, 2), jitter_p99_ms=j["p99_ms"], jitter_max_ms=j["max_ms"],
+                   overruns=j["overruns"], rx=self.link.rx, tx=self.link.tx, bad=self.link.bad)
+        self.link.close()
+
+
+_STREAM_BY_ID = {0: "heartbeat", 1: "sys_status", 30: "attitude", 32: "local_position_ned", 33: "global_position_int",
+                 74: "vfr_hud", 62: "nav_controller_output", 42: "mission_current", 36: "servo_output_raw",
+                 251: "named_value_float"}

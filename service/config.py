@@ -1,0 +1,152 @@
+"""Service configuration: one TOML file, documented defaults, every key overridable.
+
+Sections and keys (defaults in ``DEFAULTS``):
+
+[mavlink]   listen ("udpin" address the vehicle binds, default 0.0.0.0:14550 for
+            serve, 127.0.0.1:14550 for sitl), sysid, compid, max_items,
+            local_int_scale (x/y scale of MAV_FRAME_LOCAL_NED in MISSION_ITEM_INT),
+            tlog (path of a telemetry log, "" = none)
+[telemetry] rate of each stream in Hz (0 = off)
+[control]   rate_hz (default: the sampled-data check's admissible default, 50),
+            window (way-points per planning window), planner ("bspline"|"quintic"),
+            speed (u0*, m/s), delta, k1, c_u, k2, k3 (gain vectors; default the
+            section 7.1.2 set, made admissible for rate_hz by lowering only what
+            must be lowered), disturbance_bound (N, N m per DOF, for the projection)
+[vehicle]   preset (vehicle_sim preset name or TOML path)
+[home]      lat, lon, alt (origin of the local NED frame)
+[sitl]      speedup (1 = real time, N, or 0 = as fast as possible), integrator,
+            plant_step, seed, disturbance ("none" | "u-on"), current (NED m/s),
+            start (x, y, z, psi of the vehicle in local NED)
+[store]     path of the persisted mission ("" = keep in memory only)
+[log]       level
+
+A key given on the command line as ``--set section.key=value`` (TOML value
+syntax) overrides the file. Unknown keys and wrong types are errors that name
+the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+
+__all__ = ["DEFAULTS", "ConfigError", "load_config", "parse_override"]
+
+DEFAULTS: dict = {
+    "mavlink": {"listen": "0.0.0.0:14550", "sysid": 1, "compid": 1, "max_items": 1000, "local_int_scale": 1e4,
+                "tlog": ""},
+    "telemetry": {"heartbeat": 1.0, "sys_status": 1.0, "attitude": 10.0, "local_position_ned": 5.0,
+                  "global_position_int": 5.0, "vfr_hud": 2.0, "nav_controller_output": 2.0, "mission_current": 1.0,
+                  "servo_output_raw": 5.0, "named_value_float": 2.0},
+    "control": {"rate_hz": 50.0, "window": 7, "planner": "bspline", "speed": 0.6344, "delta": 0.22, "k1": 0.1,
+                "c_u": 1.0, "k2": [0.1, 0.1, 0.1], "k3": [580.0, 580.0, 580.0],
+                "disturbance_bound": [1.0, 1.0, 2.0, 0.0, 0.0, 1.0]},
+    "vehicle": {"preset": "torpedo-2.3m"},
+    "home": {"lat": 47.3977, "lon": 8.5456, "alt": 0.0},
+    "sitl": {"speedup": 1.0, "integrator": "rk4", "plant_step": 0.005, "seed": 0, "disturbance": "none",
+             "current": [0.0, 0.0, 0.0], "start": [-2.0, 50.0, 0.4, 0.0]},
+    "store": {"path": "auvmission-mission.json"},
+    "log": {"level": "info"},
+}
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def _check(base: dict, new: dict, where: str) -> None:
+    for k, v in new.items():
+        key = f"{where}.{k}" if where else k
+        if k not in base:
+            raise ConfigError(f"unknown configuration key {key!r}")
+        b = base[k]
+        if isinstance(b, dict):
+            if not isinstance(v, dict):
+                raise ConfigError(f"{key} must be a table")
+            _check(b, v, key)
+        elif isinstance(b, bool) or isinstance(v, bool):
+            if type(b) is not type(v):
+                raise ConfigError(f"{key} must be {type(b).__name__}, got {v!r}")
+        elif isinstance(b, (int, float)) and not isinstance(b, bool):
+            if not isinstance(v, (int, float)):
+                raise ConfigError(f"{key} must be a number, got {v!r}")
+            if isinstance(b, int) and not isinstance(b, bool) and isinstance(v, float) and not v.is_integer():
+                raise ConfigError(f"{key} must be an integer, got {v!r}")
+        elif isinstance(b, list):
+            if not isinstance(v, list) or len(v) != len(b) or not all(isinstance(x, (int, float)) for x in v):
+                raise ConfigError(f"{key} must be a list of {len(b)} numbers, got {v!r}")
+        elif isinstance(b, str) and not isinstance(v, str):
+            raise ConfigError(f"{key} must be a string, got {v!r}")
+
+
+def _merge(base: dict, new: dict) -> None:
+    for k, v in new.items():
+        if isinstance(v, dict):
+            _merge(base[k], v)
+        else:
+            base[k] = v
+
+
+def parse_override(text: str) -> dict:
+    """'section.key=value' (TOML value) -> nested dict."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise ConfigError(f"override must look like section.key=value, got {text!r}")
+    path, value = text.split("=", 1)
+    try:
+        v = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        v = value  # bare strings
+    out: dict = {}
+    cur = out
+    parts = path.strip().split(".")
+    for p in parts[:-1]:
+        cur = cur.setdefault(p, {})
+    cur[parts[-1]] = v
+    return out
+
+
+def load_config(path: str | None = None, overrides=(), base: dict | None = None) -> dict:
+    cfg = copy.deepcopy(base or DEFAULTS)
+    if path:
+        try:
+            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except OSError as e:
+            raise ConfigError(f"cannot read config {path}: {e}") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"config {path}: invalid TOML: {e}") from None
+        _check(DEFAULTS, data, "")
+        _merge(cfg, data)
+    for o in overrides:
+        d = parse_override(o) if isinstance(o, str) else o
+        _check(DEFAULTS, d, "")
+        _merge(cfg, d)
+    _validate(cfg)
+    return cfg
+
+
+def _validate(c: dict) -> None:
+    def pos(key, v):
+        if not v > 0:
+            raise ConfigError(f"{key} must be > 0, got {v}")
+
+    pos("control.rate_hz", c["control"]["rate_hz"])
+    pos("control.speed", c["control"]["speed"])
+    pos("control.delta", c["control"]["delta"])
+    pos("sitl.plant_step", c["sitl"]["plant_step"])
+    if c["control"]["window"] < 4:
+        raise ConfigError(f"control.window must be >= 4, got {c['control']['window']}")
+    if c["control"]["planner"] not in ("bspline", "quintic"):
+        raise ConfigError("control.planner must be 'bspline' or 'quintic'")
+    if c["sitl"]["speedup"] < 0:
+        raise ConfigError("sitl.speedup must be >= 0 (0 = as fast as possible)")
+    if c["sitl"]["disturbance"] not in ("none", "u-on"):
+        raise ConfigError("sitl.disturbance must be 'none' or 'u-on'")
+    for k, v in c["telemetry"].items():
+        if v < 0:
+            raise ConfigError(f"telemetry.{k} must be >= 0")
+    if not 1 <= c["mavlink"]["sysid"] <= 255:
+        raise ConfigError("mavlink.sysid must be 1..255")
+    host, _, port = c["mavlink"]["listen"].rpartition(":")
+    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ConfigError(f"mavlink.listen must be HOST:PORT, got {c['mavlink']['listen']!r}")
