@@ -155,7 +155,7 @@ class Diagnostics:
     """Per-step figures of the controller (None/NaN where not computed)."""
 
     __slots__ = ("d_e", "u_tilde", "eta_gamma", "v2_tilde", "a1_over_de", "ae_over_de", "cos_gamma", "u0", "u_d",
-                 "sigma_dot", "at_end", "fault", "invariant_violations", "extras")
+                 "sigma_dot", "at_end", "arrived", "fault", "invariant_violations", "extras")
 
     def __init__(self):
         nan = math.nan
@@ -164,6 +164,7 @@ class Diagnostics:
         self.cos_gamma = (nan, nan)
         self.sigma_dot = 0.0
         self.at_end = False
+        self.arrived = False  # at the end of a final path and at the target (d_e ~ delta): path following is done
         self.fault: str | None = None
         self.invariant_violations: list[str] = []
         self.extras: dict | None = None  # internals (T5, X, B, F, G, f1, v2d) when the controller's debug is on
@@ -282,6 +283,9 @@ class BacksteppingController:
         ded = (xe * exd + ye * eyd + ze * ezd) / de  # (5.140)
         u0d = u0t + (taper_rate_coef * sdot * u0 / taper if taper > 0 else 0.0) - g.speed.u3 * u0 * ded  # (5.183)
         diag.u0, diag.sigma_dot = u0, sdot
+        # arrival: the virtual target rests on the last way-point and the vehicle is at delta from it, or
+        # has started to pass it; beyond this point (5.139) has no target to follow (spec 8.2)
+        diag.arrived = at_end and ref.final and (de <= g.delta + 0.05 or ded > 0.0 or ae < 0.5 * de)
         # --- surge: virtual command (5.174) with sigma_dot substituted, and T5 of (5.184)
         gterm = 0.0 if at_end else u0 * c / (de * n)
         ud = g.k1 * (de - g.delta) - (a2 * v + a3 * w) / a1 + gterm

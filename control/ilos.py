@@ -126,5 +126,6 @@ class ILOSController:
         diag.d_e, diag.u_tilde, diag.u0, diag.u_d, diag.sigma_dot = de, -eu, u_ref, u_ref, sdot
         diag.eta_gamma = (phi, e_th, e_psi)
         diag.at_end = sigma >= hi - 1e-12
+        diag.arrived = diag.at_end and ref.final and (de < 0.5 or x_e > 0)
         new = ILOSState(min(sigma + h * sdot, hi), state.y_int + h * yid, state.z_int + h * zid, state.u_int + h * eu)
         return tau, new, diag

@@ -175,7 +175,7 @@ class Executor:
             passed = self.state.sigma >= self.feeder.sigma_of(self.next_wp + self.offset) - 1e-9
             last = self.next_wp == len(self.waypoints) - 1
             reached = (w.acceptance_radius > 0 and dist <= w.acceptance_radius) or (
-                passed and (dist > self._closest + 1e-6 or (last and d.at_end and dist < self.ctrl.gains.delta + 0.05)))
+                passed and (dist > self._closest + 1e-6 or (last and d.arrived)))
             if not reached:
                 self._closest = min(self._closest, dist) if passed else math.inf
                 break

@@ -80,6 +80,12 @@ class GroundStation:
             if (types is None or m.get_type() in types) and (cond is None or cond(m)):
                 return m
 
+    def said(self, text: str, timeout: float = 2.0) -> bool:
+        """Did the vehicle send (or does it send within timeout) a STATUSTEXT containing text?"""
+        if any(m.get_type() == "STATUSTEXT" and text in m.text for m in self.seen):
+            return True
+        return self.recv("STATUSTEXT", timeout, cond=lambda m: text in m.text) is not None
+
     def wait_heartbeat(self, timeout: float = 10.0):
         return self.recv("HEARTBEAT", timeout, cond=lambda m: m.get_srcSystem() == self.ts)
 

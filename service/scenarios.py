@@ -47,6 +47,7 @@ class Scenario:
     transient: float = 100.0
     band: tuple = (0.08, 0.124)  # d_e band reported as "entered" (spec 8.1 / 8.2)
     path: str = "spiral"  # "spiral" or "table7.1"
+    n_waypoints: int | None = None  # use only the first n way-points of Table 7.1
     controller: str = "backstepping"  # or "ilos"
     preset: str = "torpedo-2.3m"
     provenance: dict = field(default_factory=dict)
@@ -87,7 +88,7 @@ def _reference(sc: Scenario):
     if sc.path == "spiral":
         return SpiralPath(), None
     if sc.path == "table7.1":
-        feeder = WaypointFeeder(table_7_1(), "bspline", 7)
+        feeder = WaypointFeeder(table_7_1()[: sc.n_waypoints], "bspline", 7)
         return feeder.ref, feeder
     raise ValueError(f"unknown path {sc.path!r}")
 
@@ -153,7 +154,7 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
         except SimulationError as e:
             faults.append((round(t, 4), f"plant: {e}"))
             break
-        if d.at_end and getattr(ref, "final", False) and d.d_e < sc.gains.delta + 0.05:
+        if d.arrived:
             break
         if len(faults) > 100:
             break
