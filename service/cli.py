@@ -250,7 +250,7 @@ def cmd_serve(args, sitl: bool = False) -> int:
     svc = Service(cfg, backend, link, MissionStore(cfg["store"]["path"] or None), realtime=speedup > 0, speedup=speedup)
 
     def stop(signum, frame):
-        logs.event("signal", name=signal.Signals(signum).name)
+        logs.event("signal", signal=signal.Signals(signum).name)
         svc.running = False
 
     signal.signal(signal.SIGINT, stop)

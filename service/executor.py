@@ -25,7 +25,7 @@ DO_CHANGE_SPEED sets the speed u0* from the preceding way-point on.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import astuple, dataclass, replace
 
 import numpy as np
 
@@ -58,7 +58,10 @@ class Fault:
 
 
 def _same(a: MissionItem, b: MissionItem) -> bool:
-    return replace(a, current=0) == replace(b, current=0)
+    """Equal in every field but ``current``; NaN equals NaN (e.g. param4 'default yaw')."""
+    ta, tb = astuple(replace(a, current=0)), astuple(replace(b, current=0))
+    return all(x == y or (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))
+               for x, y in zip(ta, tb))
 
 
 def extends(old, new) -> bool:

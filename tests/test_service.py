@@ -271,3 +271,69 @@ def test_end_to_end_table_7_1_lockstep(tmp_path):
     while (m := log.recv_match()) is not None:
         kinds.add(m.get_type())
     assert {"HEARTBEAT", "MISSION_ITEM_INT", "MISSION_ITEM_REACHED", "ATTITUDE"} <= kinds
+
+
+def test_growing_mission_extends_then_a_different_one_restarts(tmp_path):
+    s = ServiceProcess(tmp_path, speedup=0)
+    try:
+        g = s.gcs()
+        wps = table_7_1()
+        g.upload(items_from_ned(wps[:20], HOME))
+        assert g.arm() == mav.MAV_RESULT_ACCEPTED and g.mission_start() == mav.MAV_RESULT_ACCEPTED
+        g.upload(items_from_ned(wps[:30], HOME))  # same prefix: extends the running mission
+        assert g.said("mission extended to 30 items", 5.0)
+        reached = []
+        while not reached or reached[-1] < 24:
+            m = g.recv("MISSION_ITEM_REACHED", 60.0)
+            assert m is not None
+            if not reached or m.seq != reached[-1]:
+                reached.append(m.seq)
+        assert reached == list(range(reached[0], 25)) and reached[0] <= 1
+        shifted = wps[:40] + np.array([0.0, 0.0, 1.0])  # a different mission
+        g.upload(items_from_ned(shifted, HOME))
+        assert g.said("restarting at item", 5.0)
+        nxt = g.recv("MISSION_ITEM_REACHED", 60.0, cond=lambda m: m.seq > 24)
+        assert nxt is not None and nxt.seq >= 25
+    finally:
+        s.stop()
+
+
+def test_bad_configuration_is_refused_with_the_key(tmp_path, capsys):
+    from auvmission.service.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[control]\nrate_hz = -5\n")
+    assert main(["sitl", "--config", str(cfg)]) == 2
+    assert "control.rate_hz" in capsys.readouterr().err
+    cfg.write_text("[control]\nwindo = 7\n")
+    assert main(["sitl", "--config", str(cfg)]) == 2
+    assert "control.windo" in capsys.readouterr().err
+    assert main(["sitl", "--set", "sitl.speedup='fast'"]) == 2
+    assert "sitl.speedup" in capsys.readouterr().err
+
+
+def test_store_is_atomic_and_a_corrupt_file_is_moved_aside(tmp_path):
+    from auvmission.service.store import MissionStore
+
+    st = MissionStore(tmp_path / "m.json")
+    items = tuple(mission(4))
+    st.save(items, HOME)
+    got, home, problem = st.load()
+    assert repr(got) == repr(items) and home == HOME and problem is None  # repr: NaN param4 compares equal
+    assert not list(tmp_path.glob(".m.json.tmp*"))
+    (tmp_path / "m.json").write_text('{"version": 1, "items": [{"seq": 0')
+    got, home, problem = st.load()
+    assert got == () and "unreadable" in problem and list(tmp_path.glob("m.json.corrupt-*"))
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        import os
+
+        if os.geteuid() != 0:  # root ignores directory permissions
+            from auvmission.service.store import StoreError
+
+            with pytest.raises(StoreError):
+                MissionStore(ro / "m.json").save(items, HOME)
+    finally:
+        ro.chmod(0o700)
