@@ -548,7 +548,8 @@ class Service:
         except StoreError as e:
             logs.event("store_error", logging.ERROR, detail=str(e))
         j = self.jitter.stats()
-        logs.event("service_stop", t_s=round(self.t, 2), jitter_p99_ms=j["p99_ms"], jitter_max_ms=j["max_ms"],
+        logs.event("service_stop", t_s=round(self.t, 2), jitter_median_ms=j["median_ms"], jitter_p99_ms=j["p99_ms"],
+                   jitter_max_ms=j["max_ms"],
                    overruns=j["overruns"], rx=self.link.rx, tx=self.link.tx, bad=self.link.bad)
         self.link.close()
 

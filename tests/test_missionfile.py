@@ -139,3 +139,15 @@ def test_plan_cli_reports_errors_without_traceback(tmp_path, capsys):
     assert "way-point 1: duplicates way-point 0" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["plan", str(f), "--window", "3"])
+
+
+def test_deploy_examples_stay_valid():
+    from pathlib import Path
+
+    from auvmission.planner import table_7_1
+    from auvmission.service.config import DEFAULTS, load_config
+
+    root = Path(__file__).resolve().parents[1] / "deploy"
+    assert load_config(str(root / "config.example.toml")) == DEFAULTS
+    wps = np.array([w.ned for w in read_mission(root / "missions" / "table-7.1.waypoints").waypoints()])
+    assert np.abs(wps - table_7_1()).max() < 1e-3  # 1e-7 deg WPL precision ~ 1 cm at most
