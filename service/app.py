@@ -36,7 +36,7 @@ from .mission import MissionError
 from .protocol import MissionCommitted, MissionProtocol, Send, SetCurrent, Status
 from .store import MissionStore, StoreError
 
-__all__ = ["Service", "MANUAL", "HOLD", "AUTO", "MODE_NAMES", "build_gains"]
+__all__ = ["Service", "MANUAL", "HOLD", "AUTO", "MODE_NAMES", "build_gains", "GainError"]
 
 MANUAL, HOLD, AUTO = 0, 1, 2
 MODE_NAMES = {MANUAL: "MANUAL", HOLD: "HOLD", AUTO: "AUTO"}
@@ -44,17 +44,33 @@ PEER_TIMEOUT = 30.0
 VERSION = (0, 1, 0)
 
 
+class GainError(ValueError):
+    pass
+
+
 def build_gains(cfg: dict, lumped: dict) -> tuple[UnderactuatedGains, str]:
-    """The configured gain set, made admissible for the control rate (only lowered where needed)."""
+    """The control gains for the configured rate.
+
+    k3 = "auto": the dissertation's 580 on every axis, lowered by the sampled-data
+    check only where the rate requires it. Explicit k3 (and every other gain) are
+    checked as given; an inadmissible set raises GainError with the report.
+    """
     c = cfg["control"]
     base = UnderactuatedGains.u_on()
-    g = replace(base, delta=c["delta"], k1=c["k1"], c_u=c["c_u"], K2=tuple(c["k2"]), K3=tuple(c["k3"]),
-                speed=replace(base.speed, u0=c["speed"]))
+    auto = c["k3"] == "auto"
+    g = replace(base, delta=c["delta"], k1=c["k1"], c_u=c["c_u"], K2=tuple(c["k2"]),
+                K3=base.K3 if auto else tuple(float(k) for k in c["k3"]), speed=replace(base.speed, u0=c["speed"]))
     rep = check(g, lumped, c["rate_hz"], c["disturbance_bound"])
     if rep.admissible:
         return g, rep.explain()
-    g2, rep2 = admissible_gains(g, lumped, c["rate_hz"], c["disturbance_bound"])
-    return g2, "configured gains lowered for the control rate:\n" + rep.explain() + "\nnow:\n" + rep2.explain()
+    if not auto:
+        raise GainError("the configured gains are not admissible at the control rate "
+                        "(set control.k3 = \"auto\" or lower them):\n" + rep.explain())
+    try:
+        g2, rep2 = admissible_gains(g, lumped, c["rate_hz"], c["disturbance_bound"])
+    except ValueError as e:
+        raise GainError(f"control rate {c['rate_hz']:g} Hz: {e}") from None
+    return g2, "k3 = auto: gains lowered for the control rate:\n" + rep.explain() + "\nnow:\n" + rep2.explain()
 
 
 class _Jitter:

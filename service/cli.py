@@ -223,7 +223,7 @@ def _service_config(args, sitl: bool):
 def cmd_serve(args, sitl: bool = False) -> int:
     import signal
 
-    from .app import Service
+    from .app import GainError, Service
     from .config import ConfigError
     from .link import UdpLink
     from .sitl import SitlBackend
@@ -247,7 +247,13 @@ def cmd_serve(args, sitl: bool = False) -> int:
         print(f"auvmission: cannot start: {e}", file=sys.stderr)
         return 2
     speedup = s["speedup"]
-    svc = Service(cfg, backend, link, MissionStore(cfg["store"]["path"] or None), realtime=speedup > 0, speedup=speedup)
+    try:
+        svc = Service(cfg, backend, link, MissionStore(cfg["store"]["path"] or None), realtime=speedup > 0,
+                      speedup=speedup)
+    except GainError as e:
+        link.close()
+        print(f"auvmission: refusing to start: {e}", file=sys.stderr)
+        return 2
 
     def stop(signum, frame):
         logs.event("signal", signal=signal.Signals(signum).name)

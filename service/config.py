@@ -9,9 +9,11 @@ Sections and keys (defaults in ``DEFAULTS``):
 [telemetry] rate of each stream in Hz (0 = off)
 [control]   rate_hz (default: the sampled-data check's admissible default, 50),
             window (way-points per planning window), planner ("bspline"|"quintic"),
-            speed (u0*, m/s), delta, k1, c_u, k2, k3 (gain vectors; default the
-            section 7.1.2 set, made admissible for rate_hz by lowering only what
-            must be lowered), disturbance_bound (N, N m per DOF, for the projection)
+            speed (u0*, m/s), delta, k1, c_u, k2 (the section 7.1.2 set by default),
+            k3 ("auto": the dissertation's 580 on every axis, lowered where the
+            sampled-data check requires it at rate_hz; or 3 explicit gains, which
+            the service refuses to run if the check rejects them),
+            disturbance_bound (N, N m per DOF, for the projection)
 [vehicle]   preset (vehicle_sim preset name or TOML path)
 [home]      lat, lon, alt (origin of the local NED frame)
 [sitl]      speedup (1 = real time, N, or 0 = as fast as possible), integrator,
@@ -40,7 +42,7 @@ DEFAULTS: dict = {
                   "global_position_int": 5.0, "vfr_hud": 2.0, "nav_controller_output": 2.0, "mission_current": 1.0,
                   "servo_output_raw": 5.0, "named_value_float": 2.0},
     "control": {"rate_hz": 50.0, "window": 7, "planner": "bspline", "speed": 0.6344, "delta": 0.22, "k1": 0.1,
-                "c_u": 1.0, "k2": [0.1, 0.1, 0.1], "k3": [580.0, 580.0, 580.0],
+                "c_u": 1.0, "k2": [0.1, 0.1, 0.1], "k3": "auto",
                 "disturbance_bound": [1.0, 1.0, 2.0, 0.0, 0.0, 1.0]},
     "vehicle": {"preset": "torpedo-2.3m"},
     "home": {"lat": 47.3977, "lon": 8.5456, "alt": 0.0},
@@ -61,6 +63,11 @@ def _check(base: dict, new: dict, where: str) -> None:
         if k not in base:
             raise ConfigError(f"unknown configuration key {key!r}")
         b = base[k]
+        if key == "control.k3":
+            if not (v == "auto" or (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and x > 0
+                                                                               for x in v))):
+                raise ConfigError(f"{key} must be \"auto\" or a list of 3 positive numbers, got {v!r}")
+            continue
         if isinstance(b, dict):
             if not isinstance(v, dict):
                 raise ConfigError(f"{key} must be a table")

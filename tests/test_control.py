@@ -272,3 +272,30 @@ def replace_sigma(state, sigma):
     from dataclasses import replace
 
     return replace(state, sigma=float(sigma))
+
+
+def test_checkpoint_and_replay_are_bit_for_bit():
+    """The controller is a pure step function of explicit state: a run resumed from a
+    checkpoint reproduces the original exactly."""
+    from auvmission.vehicle_sim import Simulator
+    from auvmission.vehicle_sim.environment import u_off_disturbance
+
+    def run(n, state=None, sim_state=None, t0=0.0):
+        ctrl = BacksteppingController(UnderactuatedGains.u_off(), LUMPED)
+        st = state or ctrl.initial_state()
+        sim = Simulator(PARAMS, "bs3", u_off_disturbance(), eta0=[-50, -2, 0, 0, 0, math.pi / 2])
+        if sim_state is not None:
+            sim.reset(sim_state[:6], sim_state[6:], t0)
+        taus, t = [], t0
+        for _ in range(n):
+            tau, st, _ = ctrl.step(t, sim.eta, sim.nu, st, SpiralPath(), 1e-3)
+            sim.step(tau, 1e-3)
+            t += 1e-3
+            taus.append(tau)
+        return np.array(taus), st, sim.state, t
+
+    full, st_full, x_full, _ = run(400)
+    first, st_mid, x_mid, t_mid = run(200)
+    second, st_end, x_end, _ = run(200, st_mid, x_mid, t_mid)
+    assert np.array_equal(np.vstack([first, second]), full)
+    assert np.array_equal(st_end.scalars, st_full.scalars) and np.array_equal(x_end, x_full)

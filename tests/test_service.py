@@ -312,6 +312,19 @@ def test_bad_configuration_is_refused_with_the_key(tmp_path, capsys):
     assert "sitl.speedup" in capsys.readouterr().err
 
 
+def test_inadmissible_rate_and_gains_are_refused(tmp_path, capsys):
+    from auvmission.service.cli import main
+
+    store = str(tmp_path / "m.json")
+    port = f"127.0.0.1:{free_udp_port()}"
+    # the dissertation's k3 = 580 at 50 Hz: roll loop unstable (h k_eff / m = 7.96)
+    assert main(["sitl", "--listen", port, "--store", store, "--set", "control.k3=[580.0, 580.0, 580.0]"]) == 2
+    err = capsys.readouterr().err
+    assert "not admissible" in err and "roll (k31)" in err and "UNSTABLE" in err
+    assert main(["sitl", "--listen", port, "--store", store, "--rate", "5"]) == 2
+    assert "no positive gain is admissible" in capsys.readouterr().err
+
+
 def test_store_is_atomic_and_a_corrupt_file_is_moved_aside(tmp_path):
     from auvmission.service.store import MissionStore
 
