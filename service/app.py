@@ -29,6 +29,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from ..control import UnderactuatedGains
 from ..control.sampled import admissible_gains, check
+from ..vehicle_sim.model import J1
 from . import logs
 from .executor import Completed, ExecutionError, Executor, Fault, ItemReached
 from .geodesy import Home, ned_to_geodetic
@@ -411,9 +412,8 @@ class Service:
                     self._tm_errors.add(key)
                     logs.event("telemetry_error", logging.ERROR, stream=key, error=repr(e))
 
-    def _ground_vel(self, eta, nu):
-        from ..vehicle_sim.model import J1
-
+    @staticmethod
+    def _ground_vel(eta, nu):
         return J1(eta[3:6]) @ nu[:3]
 
     def _sys_status(self):

@@ -29,7 +29,7 @@ from dataclasses import astuple, dataclass, replace
 
 import numpy as np
 
-from ..control import BacksteppingController, SpeedProfile, UnderactuatedGains
+from ..control import BacksteppingController, UnderactuatedGains
 from .feeder import WaypointFeeder
 from .mission import MissionItem, Waypoint, to_waypoints
 

@@ -254,7 +254,6 @@ def test_end_of_a_final_path_keeps_sigma_dot_and_tau_bounded():
     rates, taus = [], []
     for sigma in np.linspace(10.0, hi, 400):
         pd, td, _ = ref.at(sigma)
-        tdir = np.array(td) / max(np.linalg.norm(td), 1e-12) if np.linalg.norm(td) > 1e-9 else np.array([1.0, 0, 0])
         base = np.array(pd) - 0.22 * np.array(ref.at(sigma - 0.05)[1]) / np.linalg.norm(ref.at(sigma - 0.05)[1])
         psi = math.atan2(*(np.array(pd) - base)[1::-1])
         st = replace_sigma(st0, sigma)

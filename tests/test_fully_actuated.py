@@ -87,7 +87,6 @@ def test_f_geso_rejects_the_disturbance():
     p = load_preset()
     vm = VehicleModel(p)
     s = on.series
-    T = 0.1
     for k in np.flatnonzero(s["t"] >= 320)[::500]:
         tk = s["t"][k]
         d = np.array([10 * math.sin(2 * math.pi * 0.01 * tk), 0, 0, 0, 0, 10 * math.sin(2 * math.pi * 0.01 * tk)])

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from pymavlink.dialects.v20 import common as mav
 
 from auvmission.service.cli import main
 from auvmission.service.geodesy import Home, geodetic_to_ned, ned_to_geodetic

@@ -3,7 +3,6 @@
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from auvmission.service.mission import MissionItem
 from auvmission.service.protocol import ITEM_TIMEOUT, MAX_RETRIES, MissionCommitted, MissionProtocol, Send, SetCurrent, Status
 
 GCS = ("127.0.0.1", 14550)
