@@ -17,8 +17,8 @@ class _Formatter(logging.Formatter):
         return f"{self.formatTime(record, '%Y-%m-%dT%H:%M:%S')} {record.levelname.lower()} {record.getMessage()} {kv}".rstrip()
 
 
-def setup(level: str = "info", stream=sys.stderr) -> None:
-    h = logging.StreamHandler(stream)
+def setup(level: str = "info", stream=None) -> None:
+    h = logging.StreamHandler(stream or sys.stderr)
     h.setFormatter(_Formatter())
     _log.handlers[:] = [h]
     _log.setLevel(level.upper())
