@@ -48,6 +48,7 @@ class Scenario:
     band: tuple = (0.08, 0.124)  # d_e band reported as "entered" (spec 8.1 / 8.2)
     path: str = "spiral"  # "spiral" or "table7.1"
     n_waypoints: int | None = None  # use only the first n way-points of Table 7.1
+    planner: str = "bspline"  # window kind for the on-line path
     controller: str = "backstepping"  # or "ilos"
     preset: str = "torpedo-2.3m"
     provenance: dict = field(default_factory=dict)
@@ -88,7 +89,7 @@ def _reference(sc: Scenario):
     if sc.path == "spiral":
         return SpiralPath(), None
     if sc.path == "table7.1":
-        feeder = WaypointFeeder(table_7_1()[: sc.n_waypoints], "bspline", 7)
+        feeder = WaypointFeeder(table_7_1()[: sc.n_waypoints], sc.planner, 7)
         return feeder.ref, feeder
     raise ValueError(f"unknown path {sc.path!r}")
 

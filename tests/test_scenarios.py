@@ -62,3 +62,14 @@ def test_u_on_stays_bounded_after_the_disturbances_start(u_on):
     assert m["invariant_violations"] == 0 and m["estimates_outside_E1"] == 0 and m["n_faults"] == 0
     assert m["min_a1_over_de"] > 0.99
     assert np.median(s["u0"][before]) == pytest.approx(0.6344 * np.exp(-0.22), abs=0.01)  # 0.509 m/s
+
+
+def test_controller_follows_a_quintic_window_path_too():
+    """The same law on the quintic planner's committed path (segment switching every sigma unit)."""
+    from dataclasses import replace
+
+    r = run(replace(scenario("U-ON"), planner="quintic", disturbance=None), t_end=90.0)
+    s = r.series
+    late = s["t"] >= 50
+    assert 0.19 <= s["d_e"][late].min() and s["d_e"][late].max() <= 0.26
+    assert s["sigma"][-1] > 3 and r.metrics["n_faults"] == 0
