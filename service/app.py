@@ -22,6 +22,7 @@ import math
 import select
 import time
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -131,6 +132,8 @@ class Service:
         self.rates = dict(cfg["telemetry"])
         self.reached: list[int] = []
         self._tm_errors: set = set()
+        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="store")
+        self._saves: list = []
         logs.event("service_start", sysid=self.sysid, listen=f"{link.address[0]}:{link.address[1]}",
                    rate_hz=cfg["control"]["rate_hz"], mission_items=len(items), home=f"{self.home.lat},{self.home.lon}")
 
@@ -147,22 +150,25 @@ class Service:
         self.broadcast(mav.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
 
     def _apply(self, actions, peer) -> None:
+        committed = any(isinstance(a, MissionCommitted) for a in actions)
         for a in actions:
             if isinstance(a, Send):
+                if committed and a.msg.get_type() == "MISSION_ACK":
+                    continue  # sent by _mission_committed once the mission is on disk
                 self.link.send(a.msg, a.peer)
             elif isinstance(a, Status):
                 self.status(a.severity, a.text)
             elif isinstance(a, MissionCommitted):
-                self._mission_committed(a)
+                acks = [x for x in actions if isinstance(x, Send) and x.msg.get_type() == "MISSION_ACK"]
+                self._mission_committed(a, acks)
             elif isinstance(a, SetCurrent):
                 self._set_current(a.seq)
 
-    def _mission_committed(self, a: MissionCommitted) -> None:
-        try:
-            self.store.save(a.items, self.home)
-        except StoreError as e:
-            self.status(mav.MAV_SEVERITY_ERROR, "mission NOT persisted (see log)")
-            logs.event("store_error", logging.ERROR, detail=str(e))
+    def _mission_committed(self, a: MissionCommitted, acks=()) -> None:
+        # The file is written (and fsync'ed) on the store thread so the control loop never
+        # waits for the disk; the MISSION_ACK goes out once the write is done, so an
+        # ACCEPTED mission is always on disk.
+        self._saves.append((self._writer.submit(self.store.save, a.items, self.home), list(acks)))
         eta, _ = self.backend.read_state()
         try:
             text = self.executor.update_mission(a.items, self.home, self.t, eta)
@@ -176,6 +182,17 @@ class Service:
             if not a.items:
                 self.executor.current_seq = 0
         self._send_mission_current()
+
+    def _finish_saves(self, wait: bool = False) -> None:
+        while self._saves and (wait or self._saves[0][0].done()):
+            fut, acks = self._saves.pop(0)
+            try:
+                fut.result()
+            except StoreError as e:
+                self.status(mav.MAV_SEVERITY_ERROR, "mission NOT persisted (see log)")
+                logs.event("store_error", logging.ERROR, detail=str(e))
+            for a in acks:
+                self.link.send(a.msg, a.peer)
 
     def _set_current(self, seq: int) -> None:
         eta, _ = self.backend.read_state()
@@ -263,10 +280,7 @@ class Service:
                 self.status(R.MAV_SEVERITY_WARNING, f"home refused: {e}")
                 return self._ack(peer, msg, R.MAV_RESULT_DENIED)
             self.executor.home = self.home
-            try:
-                self.store.save(self.protocol.items, self.home)
-            except StoreError as e:
-                logs.event("store_error", logging.ERROR, detail=str(e))
+            self._saves.append((self._writer.submit(self.store.save, self.protocol.items, self.home), []))
             self.status(R.MAV_SEVERITY_INFO, f"home set to {self.home.lat:.7f}, {self.home.lon:.7f}")
             self.broadcast(self._home_position())
             return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
@@ -512,6 +526,7 @@ class Service:
                     logs.event("handler_error", logging.ERROR, msg=msg.get_type(), error=repr(e))
         for a in self.protocol.tick(self.clock()):
             self._apply([a], None)
+        self._finish_saves()
         stale = [p for p, t in self.peers.items() if self.clock() - t > PEER_TIMEOUT]
         for p in stale:
             del self.peers[p]
@@ -559,6 +574,8 @@ class Service:
             self.backend.apply(np.zeros(6))
         except Exception:
             pass
+        self._finish_saves(wait=True)
+        self._writer.shutdown(wait=True)
         try:
             self.store.save(self.protocol.items, self.home)
         except StoreError as e:

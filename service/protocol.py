@@ -212,8 +212,10 @@ class MissionProtocol:
         t = self.transfer
         if t is None or t.kind != "upload" or t.peer != peer:
             d = self._done
-            if d is not None and d[0] == peer and msg.seq == d[1] - 1 and now <= d[2]:
-                return [self._ack(peer, *src, mav.MAV_MISSION_ACCEPTED, opaque=self.opaque_id)]  # lost final ACK
+            if d is not None and d[0] == peer and now <= d[2]:
+                if msg.seq == d[1] - 1:  # the GCS lost our final ACK
+                    return [self._ack(peer, *src, mav.MAV_MISSION_ACCEPTED, opaque=self.opaque_id)]
+                return []  # a stale duplicate of an item of the completed upload
             return [self._ack(peer, *src, mav.MAV_MISSION_ERROR)] if t is None else []
         if msg.seq != t.next_seq:
             return [self._request(t)]  # out of sequence: drop it, ask for the expected one

@@ -134,11 +134,13 @@ def test_no_space_unsupported_type_denied_and_invalid_sequence():
     assert bad.type == mav.MAV_MISSION_INVALID_SEQUENCE
 
 
-def test_lost_final_ack_is_resent():
+def test_lost_final_ack_is_resent_and_stale_duplicates_ignored():
     p = MissionProtocol()
     upload(p, 2)
     again = sends(p.receive(W(item(1)), GCS, 1.0))[0]
     assert again.type == mav.MAV_MISSION_ACCEPTED
+    assert p.receive(W(item(0)), GCS, 1.1) == []  # crossed a re-request: not an error
+    assert sends(p.receive(W(item(0)), OTHER, 1.1))[0].type == mav.MAV_MISSION_ERROR  # no transfer with this GCS
 
 
 def test_clear_and_count_zero_and_guard():
