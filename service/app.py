@@ -80,8 +80,11 @@ class _Jitter:
         self.samples = deque(maxlen=n)
         self.overruns = 0
         self.ticks = 0
+        self.worst_at = 0.0
 
-    def add(self, lateness: float, busy: float, period: float) -> None:
+    def add(self, lateness: float, busy: float, period: float, t: float = 0.0) -> None:
+        if not self.samples or lateness > max(self.samples):
+            self.worst_at = t
         self.samples.append(lateness)
         self.ticks += 1
         if busy > period:
@@ -556,7 +559,7 @@ class Service:
             busy = self.clock() - t0
             if self.realtime and self.speedup > 0:
                 step = self.period / self.speedup
-                self.jitter.add(lateness, busy, step)
+                self.jitter.add(lateness, busy, step, self.t)
                 wall_next += step
                 if self.clock() - wall_next > 5 * step:  # fell far behind: resynchronise, count it
                     wall_next = self.clock()
@@ -582,7 +585,7 @@ class Service:
             logs.event("store_error", logging.ERROR, detail=str(e))
         j = self.jitter.stats()
         logs.event("service_stop", t_s=round(self.t, 2), jitter_median_ms=j["median_ms"], jitter_p99_ms=j["p99_ms"],
-                   jitter_max_ms=j["max_ms"],
+                   jitter_max_ms=j["max_ms"], jitter_worst_at_s=round(self.jitter.worst_at, 2),
                    overruns=j["overruns"], rx=self.link.rx, tx=self.link.tx, bad=self.link.bad)
         self.link.close()
 

@@ -130,7 +130,7 @@ class Executor:
             return None
         old = self.items
         if extends(old, items):
-            new_wps = [w for w in to_waypoints(items, home) if w.seq >= len(old)]
+            new_wps = to_waypoints(items[len(old):], home)  # only the appended items: cheap in the loop
             if self.feeder.extend([w.ned for w in new_wps]):
                 self.items = tuple(items)
                 self.waypoints += new_wps

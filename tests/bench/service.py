@@ -73,7 +73,8 @@ def jitter(tmp: Path, seconds: float) -> dict:
         s.stop()
     line = [ln for ln in s.output().splitlines() if "service_stop" in ln][-1]
     vals = dict(re.findall(r"(\w+)=([-\d.e]+)", line))
-    return {"upload_1000_s": t_up, **{k: float(vals[k]) for k in ("jitter_median_ms", "jitter_p99_ms", "jitter_max_ms", "overruns")}}
+    return {"upload_1000_s": t_up, **{k: float(vals[k]) for k in ("jitter_median_ms", "jitter_p99_ms", "jitter_max_ms",
+                                                                  "jitter_worst_at_s", "overruns")}}
 
 
 def main() -> None:
@@ -88,7 +89,8 @@ def main() -> None:
     print(f"| lockstep run, Table 7.1 (upload + execution, ~1300 s vehicle time) | {wall:.1f} s wall |")
     print(f"| 1,000-item upload during AUTO | {j['upload_1000_s']:.2f} s |")
     print(f"| control-loop lateness at 50 Hz over {args.jitter_seconds:.0f} s: median / p99 / max | "
-          f"{j['jitter_median_ms']:.3f} / {j['jitter_p99_ms']:.3f} / {j['jitter_max_ms']:.3f} ms |")
+          f"{j['jitter_median_ms']:.3f} / {j['jitter_p99_ms']:.3f} / {j['jitter_max_ms']:.3f} ms "
+          f"(worst at t = {j['jitter_worst_at_s']:.1f} s) |")
     print(f"| overruns (tick work longer than the period) | {j['overruns']:.0f} |")
 
 
