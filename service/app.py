@@ -12,7 +12,9 @@ ticks the loop waits on the socket, so protocol traffic is handled in the gaps
 and never delays a tick by more than one message's handling. Lateness of each
 tick (jitter) and overruns are measured and published. In SITL the plant is
 advanced by one period per tick; ``speedup`` N runs N times faster than real
-time, 0 as fast as possible (lockstep), deterministically.
+time, 0 as fast as possible (lockstep), deterministically; telemetry then keeps
+its wall-clock rates. Events (MISSION_ITEM_REACHED, MISSION_CURRENT changes,
+STATUSTEXT) are sent when they happen.
 """
 
 from __future__ import annotations
@@ -497,6 +499,8 @@ class Service:
                 if isinstance(e, ItemReached):
                     self.reached.append(e.seq)
                     self.broadcast(mav.MAVLink_mission_item_reached_message(e.seq))
+                    # where it was reached (telemetry alone may be seconds of vehicle time old in lockstep)
+                    self.broadcast(self._global_position(int(self.t * 1000) & 0xFFFFFFFF, eta, nu))
                     self._send_mission_current()
                     logs.event("item_reached", seq=e.seq, t_s=round(self.t, 2), d_e=self.executor.last.d_e)
                 elif isinstance(e, Fault):
@@ -555,7 +559,9 @@ class Service:
             if hasattr(self.backend, "advance"):
                 self.backend.advance(self.period)
             self.t += self.period
-            self.telemetry(self.t)
+            # telemetry at its configured rates in vehicle time when running in real time; faster
+            # than real time it follows the wall clock, so a ground station is never flooded
+            self.telemetry(self.t if (self.realtime and self.speedup == 1.0) else self.clock() - self.boot)
             busy = self.clock() - t0
             if self.realtime and self.speedup > 0:
                 step = self.period / self.speedup

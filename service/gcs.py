@@ -7,6 +7,7 @@ It speaks the mission protocol from the GCS side with the spec's timeouts
 from __future__ import annotations
 
 import os
+import socket
 import time
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -46,6 +47,8 @@ class GroundStation:
                                                dialect="common")
         if source_port is not None:
             self.conn.port.bind(("127.0.0.1", source_port))
+        # a lockstep vehicle can send bursts of events: do not let the kernel drop them
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.ts, self.tc = target
         self.timeout, self.retries = timeout, retries
         self.seen: list = []  # every message received, in order (for the tests)

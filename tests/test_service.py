@@ -263,7 +263,7 @@ def test_end_to_end_table_7_1_lockstep(tmp_path):
         assert np.linalg.norm(np.array([x, y, depth]) - table_7_1()[-1]) < 1.0
         de = np.array(de)
         after = de[de[:, 0] > de[0, 0] + 60, 1]  # 60 s after the mission started (vehicle time)
-        assert after.size > 100 and after.max() < 0.30  # U-ON band [0.18, 0.26] plus the 50 Hz loop's margin
+        assert after.size > 10 and after.max() < 0.30  # U-ON band [0.18, 0.26] plus the 50 Hz loop's margin
     finally:
         s.stop()
     log = mavutil.mavlink_connection(str(tlog))
