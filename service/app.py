@@ -12,8 +12,9 @@ ticks the loop waits on the socket, so protocol traffic is handled in the gaps
 and never delays a tick by more than one message's handling. Lateness of each
 tick (jitter) and overruns are measured and published. In SITL the plant is
 advanced by one period per tick; ``speedup`` N runs N times faster than real
-time, 0 as fast as possible (lockstep), deterministically; telemetry then keeps
-its wall-clock rates. Events (MISSION_ITEM_REACHED, MISSION_CURRENT changes,
+time, 0 as fast as possible (lockstep): vehicle time then advances only while a
+mission executes, so a run is deterministic whatever the ground station's timing;
+faster than real time, telemetry keeps its wall-clock rates. Events (MISSION_ITEM_REACHED, MISSION_CURRENT changes,
 STATUSTEXT) are sent when they happen.
 """
 
@@ -552,6 +553,12 @@ class Service:
                     continue
                 lateness = now - wall_next
             else:
+                if not (self.mode == AUTO and self.executor.running):
+                    # lockstep: vehicle time stands still unless a mission executes, so a run does
+                    # not depend on when the ground station's commands arrive
+                    self.poll(0.02)
+                    self.telemetry(self.clock() - self.boot)
+                    continue
                 self.poll(0.0)
                 now, lateness = self.clock(), 0.0
             t0 = self.clock()

@@ -56,7 +56,8 @@ class DemoClient(threading.Thread):
                 if kind == "NAMED_VALUE_FLOAT" and m.name == "d_e":
                     de, t = m.value, m.time_boot_ms / 1000.0
                 elif kind == "MISSION_ITEM_REACHED":
-                    logs.event("demo_progress", waypoint=f"{m.seq + 1}/{n}", d_e=de, t_s=round(t, 1))
+                    extra = {} if de != de else {"d_e": de, "t_s": round(t, 1)}  # none before the first sample
+                    logs.event("demo_progress", waypoint=f"{m.seq + 1}/{n}", **extra)
                 elif kind == "STATUSTEXT" and m.severity <= mav.MAV_SEVERITY_WARNING:
                     logs.event("demo_vehicle_says", text=m.text)
                 elif kind == "MISSION_CURRENT" and m.mission_state == mav.MISSION_STATE_COMPLETE:
