@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["f_convex", "proj_vector", "proj_scalar", "clip_to_ball", "clip_scalar"]
+__all__ = ["f_convex", "proj_vector", "proj_scalar", "clip_to_ball"]
 
 
 def f_convex(varpi, varpi_M, eps):
@@ -45,8 +45,3 @@ def clip_to_ball(theta: np.ndarray, varpi_M: float, eps: float) -> np.ndarray:
     n = float(np.sqrt(theta @ theta))
     r = varpi_M + eps
     return theta * (r / n) if n > r else theta
-
-
-def clip_scalar(theta: np.ndarray, varpi_M: np.ndarray, eps: np.ndarray) -> np.ndarray:
-    r = varpi_M + eps
-    return np.clip(theta, -r, r)

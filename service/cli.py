@@ -53,7 +53,8 @@ def write_path_csv(filename, sigma: np.ndarray, d: np.ndarray) -> None:
 
 
 def _plan_and_report(waypoints: np.ndarray, kind: str, window: int, out: FsPath, plot: FsPath | None,
-                     step: float, title: str, global_sigma: bool = False) -> int:
+                     step: float, title: str, global_sigma: bool = False):
+    """Plan, write the sampled path as CSV (and a figure); returns the committed path."""
     from ..planner import StreamingPlanner
 
     planner = StreamingPlanner(kind, window, global_sigma=global_sigma)
@@ -73,7 +74,7 @@ def _plan_and_report(waypoints: np.ndarray, kind: str, window: int, out: FsPath,
         else:
             plot_path(plot, waypoints, d[0], title)
             logs.event("plot_written", file=str(plot))
-    return 0
+    return planner.path
 
 
 def cmd_plan(args) -> int:
@@ -85,8 +86,9 @@ def cmd_plan(args) -> int:
         mission = read_mission(args.mission, args.home)
         wps = np.array([w.ned for w in mission.waypoints()], dtype=float)
         out = args.output or FsPath(FsPath(args.mission).stem + "-path.csv")
-        return _plan_and_report(wps, args.kind, args.window, out, args.plot, args.step,
-                                f"{args.mission} ({args.kind}, W={args.window})", args.global_sigma)
+        _plan_and_report(wps, args.kind, args.window, out, args.plot, args.step,
+                         f"{args.mission} ({args.kind}, W={args.window})", args.global_sigma)
+        return 0
     except (MissionFileError, MissionError, PlannerError, OSError) as e:
         print(f"auvmission plan: error: {e}", file=sys.stderr)
         return 2
@@ -98,15 +100,12 @@ def cmd_demo(args) -> int:
     out = FsPath(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     wps = table_7_1()
-    rc = _plan_and_report(wps, "bspline", 7, out / "table-7.1-path.csv", out / "table-7.1-path.png", 0.02,
-                          "Table 7.1 way-points, cubic B-spline window W=7")
-    from ..planner import plan
-
-    p = plan(wps, "bspline", 7)
-    xyz = p.evaluate(np.linspace(0, 75, 20001), 0)[0]
+    path = _plan_and_report(wps, "bspline", 7, out / "table-7.1-path.csv", out / "table-7.1-path.png", 0.02,
+                            "Table 7.1 way-points, cubic B-spline window W=7")
+    xyz = path.evaluate(np.linspace(0, 75, 20001), 0)[0]
     r = np.hypot(xyz[:, 0], xyz[:, 1])
     logs.event("demo_summary", radius_min_m=float(r.min()), radius_max_m=float(r.max()), out_dir=str(out))
-    return rc
+    return 0
 
 
 def cmd_sim(args) -> int:

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..control import PlannedPath
 from ..planner import StreamingPlanner
 
@@ -63,6 +61,3 @@ class WaypointFeeder:
 
     def sigma_of(self, k: int) -> float:
         return float(k)
-
-    def point(self, k: int) -> np.ndarray:
-        return np.array(self.points[k])
