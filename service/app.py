@@ -402,30 +402,35 @@ class Service:
         self.broadcast(self._mission_current())
 
     def telemetry(self, now: float) -> None:
+        """Send every stream whose period has elapsed (to every registered ground station)."""
         if not self.peers:
+            return
+        due = []
+        for key, rate in self.rates.items():
+            nxt = self._next_tm.get(key, 0.0)
+            if rate > 0 and now + 1e-9 >= nxt:
+                self._next_tm[key] = max(nxt + 1.0 / rate, now) if nxt else now + 1.0 / rate
+                due.append(key)
+        if not due:
             return
         eta, nu = self.backend.read_state()
         ms = int(self.t * 1000) & 0xFFFFFFFF
         gen = {
-            "heartbeat": self._heartbeat,
-            "sys_status": lambda: self._sys_status(),
-            "attitude": lambda: mav.MAVLink_attitude_message(ms, *eta[3:6], *nu[3:6]),
-            "local_position_ned": lambda: mav.MAVLink_local_position_ned_message(ms, *eta[:3], *self._ground_vel(eta, nu)),
-            "global_position_int": lambda: self._global_position(ms, eta, nu),
-            "vfr_hud": lambda: self._vfr_hud(eta, nu),
-            "nav_controller_output": lambda: self._nav_output(eta),
-            "mission_current": self._mission_current,
-            "servo_output_raw": lambda: self._servo(),
+            "heartbeat": lambda: [self._heartbeat()],
+            "sys_status": lambda: [self._sys_status()],
+            "attitude": lambda: [mav.MAVLink_attitude_message(ms, *eta[3:6], *nu[3:6])],
+            "local_position_ned": lambda: [mav.MAVLink_local_position_ned_message(ms, *eta[:3],
+                                                                                  *self._ground_vel(eta, nu))],
+            "global_position_int": lambda: [self._global_position(ms, eta, nu)],
+            "vfr_hud": lambda: [self._vfr_hud(eta, nu)],
+            "nav_controller_output": lambda: [self._nav_output(eta)],
+            "mission_current": lambda: [self._mission_current()],
+            "servo_output_raw": lambda: [self._servo()],
+            "named_value_float": lambda: self._named(ms),
         }
-        for key, rate in self.rates.items():
-            if rate <= 0:
-                continue
-            due = self._next_tm.get(key, 0.0)
-            if now + 1e-9 < due:
-                continue
-            self._next_tm[key] = max(due + 1.0 / rate, now) if due else now + 1.0 / rate
+        for key in due:
             try:
-                for m in (self._named(ms) if key == "named_value_float" else [gen[key]()]):
+                for m in gen[key]():
                     self.broadcast(m)
             except Exception as e:  # a telemetry bug must not stop the control loop
                 if key not in self._tm_errors:
