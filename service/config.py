@@ -17,8 +17,9 @@ Sections and keys (defaults in ``DEFAULTS``):
 [vehicle]   preset (vehicle_sim preset name or TOML path)
 [home]      lat, lon, alt (origin of the local NED frame)
 [sitl]      speedup (1 = real time, N, or 0 = as fast as possible), integrator,
-            plant_step, seed, disturbance ("none" | "u-on"), current (NED m/s),
-            start (x, y, z, psi of the vehicle in local NED)
+            plant_step, seed (reserved: the SITL has no random component yet, so a
+            run is deterministic as it is), disturbance ("none" | "u-on"),
+            current (NED m/s), start (x, y, z, psi of the vehicle in local NED)
 [store]     path of the persisted mission ("" = keep in memory only)
 [log]       level
 
