@@ -128,6 +128,7 @@ class MissionProtocol:
         self.clear_guard = clear_guard or (lambda: None)
         self.transfer: _Transfer | None = None
         self._done: tuple | None = None  # (peer, count, until) of the last completed upload
+        self._cancelled: tuple | None = None  # (peer, until) of the last upload we cancelled
 
     # -- helpers -----------------------------------------------------------------
     def _ack(self, peer, sysid, compid, code, mission_type=mav.MAV_MISSION_TYPE_MISSION, opaque=0):
@@ -211,6 +212,9 @@ class MissionProtocol:
     def _on_item(self, msg, peer, src, now):
         t = self.transfer
         if t is None or t.kind != "upload" or t.peer != peer:
+            c = self._cancelled
+            if t is None and c is not None and c[0] == peer and now <= c[1]:
+                return [self._ack(peer, *src, mav.MAV_MISSION_OPERATION_CANCELLED)]  # we gave up; say so again
             d = self._done
             if d is not None and d[0] == peer and now <= d[2]:
                 if msg.seq == d[1] - 1:  # the GCS lost our final ACK
@@ -304,6 +308,7 @@ class MissionProtocol:
         if t.retries >= MAX_RETRIES:
             self.transfer = None
             if t.kind == "upload":
+                self._cancelled = (t.peer, now + ACK_MEMORY)
                 return [self._ack(t.peer, t.sysid, t.compid, mav.MAV_MISSION_OPERATION_CANCELLED),
                         Status(mav.MAV_SEVERITY_WARNING, f"mission upload timed out at item {t.next_seq}: "
                                "previous mission kept")]

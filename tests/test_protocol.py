@@ -98,6 +98,8 @@ def test_timeouts_retry_then_cancel_and_keep_the_old_mission():
     assert retries == MAX_RETRIES
     assert sends(out)[0].type == mav.MAV_MISSION_OPERATION_CANCELLED
     assert p.items == old
+    # the GCS (which may have lost that ACK) keeps sending: it is told again
+    assert sends(p.receive(W(item(1)), GCS, t + 0.1))[0].type == mav.MAV_MISSION_OPERATION_CANCELLED
 
 
 @pytest.mark.parametrize("bad,code", [
