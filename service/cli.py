@@ -284,10 +284,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-level", choices=["debug", "info", "warning", "error"], help="log level (default info)")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("plan", help="plan a mission file (QGC WPL 110 or CSV) into a sampled C2 path",
+    p = sub.add_parser("plan", help="plan a mission file (QGC WPL 110, QGC .plan or CSV) into a sampled C2 path",
                        description="Plan a mission file into a sampled path: CSV columns sigma, x, y, z and their "
                        "first three sigma-derivatives (local NED metres).")
-    p.add_argument("mission", help="QGC WPL 110 file or CSV of x,y,z NED metres")
+    p.add_argument("mission", help="QGC WPL 110 file, QGroundControl .plan, or CSV of x,y,z NED metres")
     p.add_argument("--kind", choices=["bspline", "quintic"], default="bspline", help="segment type (default bspline)")
     p.add_argument("--window", type=_window, default=4, help="way-points per planning window, >= 4 (default 4)")
     p.add_argument("--home", type=_home, help="origin LAT,LON[,ALT] for geodetic items (default: WPL item 0)")

@@ -32,11 +32,11 @@ def items_from_ned(points, home: Home, speed: float | None = None) -> list[Missi
     """NAV_WAYPOINT items in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (altitude = -depth)."""
     items = []
     if speed:
-        items.append(MissionItem(0, mav.MAV_FRAME_MISSION, mav.MAV_CMD_DO_CHANGE_SPEED, 1, speed, -1, 0))
+        items.append(MissionItem(0, mav.MAV_FRAME_MISSION, mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, float(speed), -1.0, 0.0))
     for x, y, z in points:
-        lat, lon, _ = ned_to_geodetic(home, x, y, 0.0)
+        lat, lon, _ = ned_to_geodetic(home, float(x), float(y), 0.0)
         items.append(MissionItem(len(items), mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT,
-                                 0.0, 0.0, 0.0, float("nan"), lat, lon, -z))
+                                 0.0, 0.0, 0.0, float("nan"), float(lat), float(lon), -float(z)))
     return items
 
 

@@ -1,4 +1,5 @@
-"""Mission files: QGC WPL 110 text (MAVProxy/QGroundControl) and CSV of local NED metres.
+"""Mission files: QGC WPL 110 text (MAVProxy/QGroundControl), QGroundControl .plan JSON,
+and CSV of local NED metres.
 
 WPL: header ``QGC WPL 110``, then one TAB-separated line per item:
 ``seq current frame command p1 p2 p3 p4 x y z autocontinue``. Item 0 in
@@ -23,7 +24,7 @@ from pymavlink.dialects.v20 import common as mav
 from .geodesy import Home
 from .mission import MissionError, MissionItem, Waypoint, to_waypoints, validate_item
 
-__all__ = ["MissionFileError", "Mission", "read_wpl", "read_csv", "read_mission", "write_wpl"]
+__all__ = ["MissionFileError", "Mission", "read_wpl", "read_csv", "read_plan", "read_mission", "write_wpl", "write_plan"]
 
 
 class MissionFileError(ValueError):
@@ -115,16 +116,81 @@ def read_csv(path) -> Mission:
     return Mission(items, None)
 
 
+def read_plan(path, home: Home | None = None) -> Mission:
+    """QGroundControl ``.plan`` JSON: mission.items (SimpleItem: command, frame, params[7],
+    autoContinue) and mission.plannedHomePosition [lat, lon, alt] as the origin.
+    Complex items (surveys, structure scans) are refused: QGC expands them on upload."""
+    import json
+
+    try:
+        data = json.loads(FsPath(path).read_text(encoding="utf-8"))
+        if data.get("fileType") != "Plan":
+            raise MissionFileError(path, 1, "not a QGroundControl plan (fileType != 'Plan')")
+        m = data["mission"]
+        raw = m.get("items", [])
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
+        raise MissionFileError(path, 1, f"invalid plan file: {e}") from None
+    items = []
+    for k, it in enumerate(raw):
+        where = f"mission item {k}"
+        if not isinstance(it, dict) or it.get("type") != "SimpleItem":
+            raise MissionFileError(path, 1, f"{where}: only SimpleItem is supported, got {it.get('type') if isinstance(it, dict) else it!r}")
+        try:
+            params = [float("nan") if v is None else float(v) for v in it["params"]]
+            if len(params) != 7:
+                raise ValueError(f"params has {len(params)} values, expected 7")
+            item = MissionItem(len(items), int(it["frame"]), int(it["command"]), *params,
+                               autocontinue=int(bool(it.get("autoContinue", True))))
+        except (KeyError, TypeError, ValueError) as e:
+            raise MissionFileError(path, 1, f"{where}: {e}") from None
+        try:
+            validate_item(item)
+        except MissionError as e:
+            raise MissionFileError(path, 1, f"{where}: {e}") from None
+        items.append(item)
+    ph = m.get("plannedHomePosition")
+    file_home = None
+    if ph:
+        try:
+            file_home = Home(float(ph[0]), float(ph[1]), float(ph[2]))
+        except (TypeError, ValueError, IndexError) as e:
+            raise MissionFileError(path, 1, f"plannedHomePosition: {e}") from None
+    return Mission(items, home or file_home)
+
+
+def write_plan(path, mission: Mission) -> None:
+    """Write a QGroundControl .plan file (version 1 mission, no geofence or rally points)."""
+    import json
+    import math
+
+    def num(v):
+        return None if isinstance(v, float) and math.isnan(v) else v
+
+    h = mission.home
+    plan = {"fileType": "Plan", "version": 1, "groundStation": "auvmission",
+            "geoFence": {"circles": [], "polygons": [], "version": 2}, "rallyPoints": {"points": [], "version": 2},
+            "mission": {"version": 2, "firmwareType": 0, "vehicleType": 12, "cruiseSpeed": 1, "hoverSpeed": 1,
+                        "plannedHomePosition": [h.lat, h.lon, h.alt] if h else [0, 0, 0],
+                        "items": [{"type": "SimpleItem", "doJumpId": k + 1, "command": it.command, "frame": it.frame,
+                                   "autoContinue": bool(it.autocontinue),
+                                   "params": [num(v) for v in (it.param1, it.param2, it.param3, it.param4,
+                                                               it.x, it.y, it.z)]}
+                                  for k, it in enumerate(mission.items)]}}
+    FsPath(path).write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
+
+
 def read_mission(path, home: Home | None = None) -> Mission:
-    """Read a WPL or CSV mission, chosen by content (WPL header) then extension."""
+    """Read a WPL, QGC .plan or CSV mission, chosen by content, then extension."""
     p = FsPath(path)
     with p.open("rb") as f:
         head = f.read(16)
     if head.startswith(b"QGC WPL"):
         return read_wpl(p, home)
+    if p.suffix.lower() == ".plan" or head.lstrip().startswith(b"{"):
+        return read_plan(p, home)
     if p.suffix.lower() in (".csv", ".txt"):
         return read_csv(p)
-    raise MissionFileError(path, 1, "unknown mission format (expected 'QGC WPL 110' or .csv)")
+    raise MissionFileError(path, 1, "unknown mission format (expected 'QGC WPL 110', .plan or .csv)")
 
 
 def write_wpl(path, mission: Mission) -> None:

@@ -150,3 +150,30 @@ def test_deploy_examples_stay_valid():
     assert load_config(str(root / "config.example.toml")) == DEFAULTS
     wps = np.array([w.ned for w in read_mission(root / "missions" / "table-7.1.waypoints").waypoints()])
     assert np.abs(wps - table_7_1()).max() < 1e-3  # 1e-7 deg WPL precision ~ 1 cm at most
+
+
+def test_qgc_plan_round_trip_and_errors(tmp_path):
+    import json
+
+    from auvmission.planner import table_7_1
+    from auvmission.service.gcs import items_from_ned
+    from auvmission.service.missionfile import Mission, read_plan, write_plan
+
+    m = Mission(items_from_ned(table_7_1()[:5], HOME, speed=0.8), HOME)
+    f = tmp_path / "m.plan"
+    write_plan(f, m)
+    back = read_mission(f)
+    assert back.home == HOME and repr(back.items) == repr(m.items)  # NaN param4 survives as null
+    assert np.abs(np.array([w.ned for w in back.waypoints()]) - table_7_1()[:5]).max() < 1e-6
+    data = json.loads(f.read_text())
+    data["mission"]["items"][2]["params"][6] = 4.0  # above the surface
+    f.write_text(json.dumps(data))
+    with pytest.raises(MissionFileError, match="mission item 2: .*above the surface"):
+        read_plan(f)
+    data["mission"]["items"][2] = {"type": "ComplexItem", "complexItemType": "survey"}
+    f.write_text(json.dumps(data))
+    with pytest.raises(MissionFileError, match="only SimpleItem"):
+        read_plan(f)
+    f.write_text("{not json")
+    with pytest.raises(MissionFileError, match="invalid plan file"):
+        read_plan(f)
