@@ -207,6 +207,17 @@ def test_commands_modes_params_and_requests(svc):
     g.mav.param_request_list_send(1, 1)
     p = g.recv("PARAM_VALUE", 2.0)
     assert p.param_count >= 5
+    g.mav.param_set_send(1, 1, b"CTRL_K1", 9.0, mav.MAV_PARAM_TYPE_REAL32)
+    pv = g.recv("PARAM_VALUE", 2.0, cond=lambda m: m.param_id == "CTRL_K1")
+    assert pv.param_value == pytest.approx(0.1) and g.said("read-only")
+    assert g.command(mav.MAV_CMD_DO_CHANGE_SPEED, 1, -3.0) == mav.MAV_RESULT_DENIED
+    assert g.command(mav.MAV_CMD_DO_CHANGE_SPEED, 1, 0.8) == mav.MAV_RESULT_ACCEPTED
+    g.mav.command_int_send(1, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 0, 0,
+                           473000000, 85000000, 2.0)
+    ack = g.recv("COMMAND_ACK", 2.0, cond=lambda m: m.command == mav.MAV_CMD_DO_SET_HOME)
+    assert ack.result == mav.MAV_RESULT_ACCEPTED
+    assert g.command(mav.MAV_CMD_GET_HOME_POSITION) == mav.MAV_RESULT_ACCEPTED
+    assert g.recv("HOME_POSITION", 2.0, cond=lambda m: m.latitude == 473000000) is not None
     assert g.arm(False) == mav.MAV_RESULT_ACCEPTED
 
 
