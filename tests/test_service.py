@@ -361,3 +361,18 @@ def test_store_is_atomic_and_a_corrupt_file_is_moved_aside(tmp_path):
                 MissionStore(ro / "m.json").save(items, HOME)
     finally:
         ro.chmod(0o700)
+
+
+def test_set_current_while_running_jumps_ahead(tmp_path):
+    s = ServiceProcess(tmp_path, speedup=0)
+    try:
+        g = s.gcs()
+        g.upload(items_from_ned(table_7_1()[:30], HOME))
+        assert g.arm() == mav.MAV_RESULT_ACCEPTED and g.mission_start() == mav.MAV_RESULT_ACCEPTED
+        assert g.recv("MISSION_ITEM_REACHED", 30.0, cond=lambda m: m.seq == 1) is not None
+        g.mav.mission_set_current_send(1, 1, 12)
+        assert g.recv("MISSION_CURRENT", 5.0, cond=lambda m: m.seq == 12) is not None
+        nxt = g.recv("MISSION_ITEM_REACHED", 60.0, cond=lambda m: m.seq > 1)
+        assert nxt is not None and nxt.seq == 12
+    finally:
+        s.stop()
