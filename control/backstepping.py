@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kinematics import rotation
 from .projection import clip_to_ball, proj_vector
 from .reference import SpeedProfile
 
@@ -237,9 +238,7 @@ class BacksteppingController:
         sigma = min(max(state.sigma, lo), hi)
         (pdx, pdy, pdz), (tx, ty, tz), (sx, sy, sz) = ref.at(sigma)
         cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
-        j11 = cp * ct; j12 = sf * st * cp - sp * cf; j13 = sp * sf + st * cp * cf  # noqa: E702
-        j21 = sp * ct; j22 = cp * cf + sf * st * sp; j23 = st * sp * cf - cp * sf  # noqa: E702
-        j31 = -st; j32 = sf * ct; j33 = cf * ct  # noqa: E702
+        j11, j12, j13, j21, j22, j23, j31, j32, j33 = rotation(phi, th, psi)
         xe, ye, ze = pdx - x, pdy - y, pdz - z  # (5.132)
         ae2 = xe * xe + ye * ye
         ae = math.sqrt(ae2)

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kinematics import rotation
+
 __all__ = ["pd_gains", "vertical_quintic", "clutch", "ackermann", "GESO", "ComputedTorquePD", "J_inverse"]
 
 
@@ -76,12 +78,10 @@ def ackermann(A: np.ndarray, C: np.ndarray, poles) -> np.ndarray:
 
 def J_inverse(eta) -> np.ndarray:
     """J(eta)^-1 = blockdiag(J1^T, J2^-1) in closed form (spec 1.2)."""
-    phi, th, psi = eta[3], eta[4], eta[5]
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
+    phi, th, psi = float(eta[3]), float(eta[4]), float(eta[5])
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th)
     out = np.zeros((6, 6))
-    out[:3, :3] = np.array([[cp * ct, sp * ct, -st],
-                            [sf * st * cp - sp * cf, cp * cf + sf * st * sp, sf * ct],
-                            [sp * sf + st * cp * cf, st * sp * cf - cp * sf, cf * ct]])
+    out[:3, :3] = np.array(rotation(phi, th, psi)).reshape(3, 3).T
     out[3:, 3:] = np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
     return out
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backstepping import Diagnostics
+from .kinematics import rotation
 from .reference import SpeedProfile
 
 __all__ = ["ILOSGains", "ILOSState", "ILOSController"]
@@ -97,10 +98,11 @@ class ILOSController:
         x_e = dx * ux + dy * uy + dz * uz  # along-track (vehicle ahead > 0)
         y_e = -dx * math.sin(chi_p) + dy * math.cos(chi_p)  # cross-track (right of path > 0)
         z_e = dz  # depth error (too deep > 0)
-        cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
-        vx = cp * ct * u + (sf * st * cp - sp * cf) * v + (sp * sf + st * cp * cf) * w
-        vy = sp * ct * u + (cp * cf + sf * st * sp) * v + (st * sp * cf - cp * sf) * w
-        vz = -st * u + sf * ct * v + cf * ct * w
+        j11, j12, j13, j21, j22, j23, j31, j32, j33 = rotation(phi, th, psi)
+        vx = j11 * u + j12 * v + j13 * w  # ground velocity J1 v1
+        vy = j21 * u + j22 * v + j23 * w
+        vz = j31 * u + j32 * v + j33 * w
+        sf, ct, st = math.sin(phi), math.cos(th), -j31
         sdot = 0.0 if n < 1e-9 else max(0.0, (ux * vx + uy * vy + uz * vz + g.k_s * x_e) / n)
         # ILOS (Fossen 2021 (12.108)-(12.109)) horizontally and in depth
         D, k = g.lookahead, g.kappa

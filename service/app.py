@@ -415,14 +415,14 @@ class Service:
             return
         eta, nu = self.backend.read_state()
         ms = int(self.t * 1000) & 0xFFFFFFFF
+        v = self._ground_vel(eta, nu)  # once for the three streams that report it
         gen = {
             "heartbeat": lambda: [self._heartbeat()],
             "sys_status": lambda: [self._sys_status()],
             "attitude": lambda: [mav.MAVLink_attitude_message(ms, *eta[3:6], *nu[3:6])],
-            "local_position_ned": lambda: [mav.MAVLink_local_position_ned_message(ms, *eta[:3],
-                                                                                  *self._ground_vel(eta, nu))],
-            "global_position_int": lambda: [self._global_position(ms, eta, nu)],
-            "vfr_hud": lambda: [self._vfr_hud(eta, nu)],
+            "local_position_ned": lambda: [mav.MAVLink_local_position_ned_message(ms, *eta[:3], *v)],
+            "global_position_int": lambda: [self._global_position(ms, eta, nu, v)],
+            "vfr_hud": lambda: [self._vfr_hud(eta, nu, v)],
             "nav_controller_output": lambda: [self._nav_output(eta)],
             "mission_current": lambda: [self._mission_current()],
             "servo_output_raw": lambda: [self._servo()],
@@ -450,16 +450,15 @@ class Service:
         return mav.MAVLink_sys_status_message(sensors, sensors, health, load, 0, -1, -1, 0, self.link.bad & 0xFFFF,
                                               0, 0, 0, 0, 0, 0, 0)
 
-    def _global_position(self, ms, eta, nu):
+    def _global_position(self, ms, eta, nu, v=None):
         lat, lon, alt = ned_to_geodetic(self.home, *eta[:3])
-        v = self._ground_vel(eta, nu)
+        v = self._ground_vel(eta, nu) if v is None else v
         hdg = round(math.degrees(eta[5]) % 360.0 * 100) % 36000
         return mav.MAVLink_global_position_int_message(ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
                                                        round(-eta[2] * 1000), round(v[0] * 100), round(v[1] * 100),
                                                        round(v[2] * 100), hdg)
 
-    def _vfr_hud(self, eta, nu):
-        v = self._ground_vel(eta, nu)
+    def _vfr_hud(self, eta, nu, v):
         thr = int(round(100 * float(self.backend.last.normalised[0]))) if len(self.backend.last.normalised) else 0
         return mav.MAVLink_vfr_hud_message(float(nu[0]), float(math.hypot(v[0], v[1])),
                                            int(math.degrees(eta[5]) % 360), max(0, min(100, thr)),

@@ -175,7 +175,7 @@ class Executor:
         while self.next_wp < len(self.waypoints):
             w = self.waypoints[self.next_wp]
             dist = float(np.linalg.norm(np.array(w.ned) - pos))
-            passed = self.state.sigma >= self.feeder.sigma_of(self.next_wp + self.offset) - 1e-9
+            passed = self.state.sigma >= float(self.next_wp + self.offset)  # way-point k sits at sigma = k - 1e-9
             last = self.next_wp == len(self.waypoints) - 1
             reached = (w.acceptance_radius > 0 and dist <= w.acceptance_radius) or (
                 passed and (dist > self._closest + 1e-6 or (last and d.arrived)))

@@ -58,6 +58,3 @@ class WaypointFeeder:
             return False
         self.points += [tuple(map(float, p)) for p in points]
         return True
-
-    def sigma_of(self, k: int) -> float:
-        return float(k)
