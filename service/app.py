@@ -3,9 +3,12 @@ and the fixed-rate control loop.
 
 Three rooms as in ArduPilot: the mission *protocol* (``protocol.py``, sans-I/O),
 mission *storage and execution* (``store.py``, ``executor.py``) and the *link*
-(``link.py``). This module wires them and owns the vehicle state: armed, mode
-(MANUAL / HOLD / AUTO, our own custom_mode numbers 0 / 1 / 2: the service does
-not claim to be ArduPilot or PX4, HEARTBEAT.autopilot = GENERIC), home.
+(``link.py``). This module wires them and owns the vehicle state: armed, mode,
+home. Modes carry ArduSub's custom_mode numbers (MAVProxy and QGroundControl name
+a SUBMARINE's modes with ArduSub's table): AUTO 3, MANUAL 19, and HOLD as
+POSHOLD 16 - for a torpedo "hold" means thrust off with roll/pitch/yaw rates
+damped, since it cannot keep station; HEARTBEAT.autopilot stays GENERIC (the
+service does not claim to be ArduPilot).
 
 Timing: the control law runs every 1/rate_hz on a monotonic clock; between
 ticks the loop waits on the socket, so protocol traffic is handled in the gaps
@@ -35,7 +38,9 @@ from ..control import UnderactuatedGains
 from ..control.sampled import admissible_gains, check
 from ..vehicle_sim.model import J1
 from . import logs
-from .executor import Completed, ExecutionError, Executor, Fault, ItemReached
+from .executor import (Completed, ExecutionError, Executor, Fault, ItemReached, MissionLimits, Reacquired,
+                       u0_for_speed)
+from .vehicle import max_speed, turn_radius
 from .geodesy import Home, ned_to_geodetic
 from .mission import MissionError
 from .protocol import MissionCommitted, MissionProtocol, Send, SetCurrent, Status
@@ -43,8 +48,9 @@ from .store import MissionStore, StoreError
 
 __all__ = ["Service", "MANUAL", "HOLD", "AUTO", "MODE_NAMES", "build_gains", "GainError"]
 
-MANUAL, HOLD, AUTO = 0, 1, 2
+MANUAL, HOLD, AUTO = 19, 16, 3  # ArduSub's MANUAL, POSHOLD, AUTO
 MODE_NAMES = {MANUAL: "MANUAL", HOLD: "HOLD", AUTO: "AUTO"}
+MODE_HELP = "3 AUTO, 16 HOLD (ArduSub POSHOLD), 19 MANUAL"
 PEER_TIMEOUT = 30.0
 VERSION = (0, 1, 0)
 
@@ -64,7 +70,8 @@ def build_gains(cfg: dict, lumped: dict) -> tuple[UnderactuatedGains, str]:
     base = UnderactuatedGains.u_on()
     auto = c["k3"] == "auto"
     g = replace(base, delta=c["delta"], k1=c["k1"], c_u=c["c_u"], K2=tuple(c["k2"]),
-                K3=base.K3 if auto else tuple(float(k) for k in c["k3"]), speed=replace(base.speed, u0=c["speed"]))
+                K3=base.K3 if auto else tuple(float(k) for k in c["k3"]))
+    g = replace(g, speed=replace(base.speed, u0=u0_for_speed(c["speed"], g)))
     rep = check(g, lumped, c["rate_hz"], c["disturbance_bound"])
     if rep.admissible:
         return g, rep.explain()
@@ -76,6 +83,19 @@ def build_gains(cfg: dict, lumped: dict) -> tuple[UnderactuatedGains, str]:
     except ValueError as e:
         raise GainError(f"control rate {c['rate_hz']:g} Hz: {e}") from None
     return g2, "k3 = auto: gains lowered for the control rate:\n" + rep.explain() + "\nnow:\n" + rep2.explain()
+
+
+def statustext_chunks(severity: int, text: str, text_id: int) -> list:
+    """STATUSTEXT messages for ``text``: one if it fits in 50 bytes, else MAVLink 2 chunks sharing
+    a nonzero ``id`` with ``chunk_seq`` 0, 1, ... (the last chunk shorter than 50 bytes, an empty
+    one if the text fills its chunks exactly), as the MAVLink STATUSTEXT definition describes."""
+    raw = text.encode("utf-8", errors="replace")
+    if len(raw) <= 50:
+        return [mav.MAVLink_statustext_message(severity, raw, 0, 0)]
+    parts = [raw[i:i + 50] for i in range(0, len(raw), 50)]
+    if len(parts[-1]) == 50:
+        parts.append(b"")
+    return [mav.MAVLink_statustext_message(severity, part, text_id, k) for k, part in enumerate(parts)]
 
 
 class _Jitter:
@@ -122,8 +142,20 @@ class Service:
         for line in gain_report.splitlines():
             logs.event("gains", detail=line.strip())
         self.period = 1.0 / cfg["control"]["rate_hz"]
+        ms = cfg["mission"]
+        self.max_speed = max_speed(backend.params)
+        if cfg["control"]["speed"] > self.max_speed:
+            raise GainError(f"control.speed {cfg['control']['speed']:g} m/s is above what {backend.params.name} can "
+                            f"hold ({self.max_speed:.2f} m/s at 80 % of its thrust)")
+        r_min = turn_radius(backend.params, cfg["control"]["speed"]) if ms["turn_radius"] == "auto" else ms["turn_radius"]
+        self.limits = MissionLimits(turn_radius=r_min, max_climb_deg=ms["max_climb_deg"], spacing=ms["spacing"],
+                                    acceptance=ms["acceptance_radius"], max_first_distance=ms["max_first_distance"],
+                                    reacquire_max=ms["reacquire_max"], home_rule=cfg["mavlink"]["home_item"],
+                                    max_speed=self.max_speed)
+        logs.event("mission_limits", turn_radius_m=round(r_min, 2), max_climb_deg=ms["max_climb_deg"],
+                   spacing_m=ms["spacing"], max_speed=round(self.max_speed, 2))
         self.executor = Executor(lumped, self.gains, cfg["control"]["disturbance_bound"], cfg["control"]["window"],
-                                 cfg["control"]["planner"])
+                                 cfg["control"]["planner"], self.limits, cfg["control"]["speed"])
         self.executor.items, self.executor.home = items, self.home
         self.armed, self.mode = False, HOLD
         self.mission_state = mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION
@@ -133,6 +165,8 @@ class Service:
         self.jitter = _Jitter()
         self.tau = np.zeros(6)
         self.fault: str | None = None
+        self._backend_failed = False
+        self._text_id = 0
         self.running = True
         self._next_tm: dict = {}
         self.rates = dict(cfg["telemetry"])
@@ -153,7 +187,12 @@ class Service:
 
     def status(self, severity: int, text: str) -> None:
         logs.event("statustext", logging.WARNING if severity <= mav.MAV_SEVERITY_WARNING else logging.INFO, text=text)
-        self.broadcast(mav.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+        for m in statustext_chunks(severity, text, self._next_text_id()):
+            self.broadcast(m)
+
+    def _next_text_id(self) -> int:
+        self._text_id = self._text_id % 65535 + 1
+        return self._text_id
 
     def _apply(self, actions, peer) -> None:
         committed = any(isinstance(a, MissionCommitted) for a in actions)
@@ -252,8 +291,9 @@ class Service:
             first = int(p[0]) if p[0] and p[0] > 0 else 0
             return self._ack(peer, msg, self._auto(first))
         if c == R.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or int(p[1]) not in MODE_NAMES:
-                self.status(R.MAV_SEVERITY_WARNING, f"mode refused: custom mode {p[1]:g} unknown (0 MANUAL, 1 HOLD, 2 AUTO)")
+            if not (math.isfinite(p[0]) and math.isfinite(p[1])) or not int(p[0]) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED \
+                    or p[1] not in MODE_NAMES:
+                self.status(R.MAV_SEVERITY_WARNING, f"mode refused: custom mode {p[1]:g} unknown ({MODE_HELP})")
                 return self._ack(peer, msg, R.MAV_RESULT_DENIED)
             mode = int(p[1])
             if mode == AUTO:
@@ -291,12 +331,16 @@ class Service:
             self.broadcast(self._home_position())
             return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
         if c == R.MAV_CMD_DO_CHANGE_SPEED:
-            if not (math.isfinite(p[1]) and 0 < p[1] <= 5.0):
+            sp = p[1]
+            if sp == -1.0:
+                return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)  # "no change"
+            if sp == -2.0:
+                sp = self.executor.default_speed
+            if not (math.isfinite(sp) and 0 < sp <= self.max_speed):
+                self.status(R.MAV_SEVERITY_WARNING, f"speed {sp:g} m/s refused: the vehicle holds at most "
+                            f"{self.max_speed:.2f} m/s")
                 return self._ack(peer, msg, R.MAV_RESULT_DENIED)
-            self.gains = replace(self.gains, speed=replace(self.gains.speed, u0=float(p[1])))
-            self.executor.base_gains = self.gains
-            if self.executor.running:
-                self.executor.ctrl.gains = replace(self.executor.ctrl.gains, speed=self.gains.speed)
+            self.executor.set_speed(float(sp))
             return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
         if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
             key = _STREAM_BY_ID.get(int(p[0]))
@@ -315,6 +359,8 @@ class Service:
         if not self.protocol.items:
             self.status(R.MAV_SEVERITY_WARNING, "AUTO refused: no mission")
             return R.MAV_RESULT_DENIED
+        if self.mode == AUTO and self.executor.running and first == self.executor.current_seq:
+            return R.MAV_RESULT_ACCEPTED  # already flying it: a repeated AUTO changes nothing
         eta, _ = self.backend.read_state()
         try:
             self.executor.start(self.protocol.items, self.home, self.t, eta, first)
@@ -322,7 +368,10 @@ class Service:
             self.status(R.MAV_SEVERITY_WARNING, f"AUTO refused: {e}")
             return R.MAV_RESULT_FAILED
         self.mode, self.fault = AUTO, None
+        self.reached = []
         self.mission_state = R.MISSION_STATE_ACTIVE
+        for note in self.executor.notes:
+            self.status(R.MAV_SEVERITY_INFO, note)
         self.status(R.MAV_SEVERITY_INFO, f"AUTO: mission started at item {self.executor.current_seq}")
         self._send_mission_current()
         return R.MAV_RESULT_ACCEPTED
@@ -467,8 +516,8 @@ class Service:
     def _nav_output(self, eta):
         ex = self.executor
         d = ex.last if ex.running else None
-        if ex.running and ex.next_wp < len(ex.waypoints):
-            w = np.array(ex.waypoints[ex.next_wp].ned)
+        if ex.running and ex.next_leg < len(ex.legs):
+            w = np.array(ex.legs[ex.next_leg].ned)
             dx = w - eta[:3]
             bearing, dist, alt_err = math.degrees(math.atan2(dx[1], dx[0])), float(np.linalg.norm(dx)), float(dx[2])
         else:
@@ -487,7 +536,8 @@ class Service:
     def _named(self, ms):
         d = self.executor.last if self.executor.running else None
         j = self.jitter.stats()
-        vals = {"jit_p99_ms": j["p99_ms"], "overruns": float(j["overruns"])}
+        vals = {"jit_p99_ms": j["p99_ms"], "overruns": float(j["overruns"]),
+                "reacquired": float(self.executor.reacquisitions)}
         if d is not None:
             vals |= {"d_e": d.d_e, "gamma1": d.eta_gamma[1], "gamma2": d.eta_gamma[2], "u_tilde": d.u_tilde,
                      "sigma": self.executor.state.sigma, "theta21": float(self.executor.state.scalars[0])}
@@ -499,7 +549,11 @@ class Service:
         eta, nu = self.backend.read_state()
         tau = np.zeros(6)
         if self.mode == AUTO and self.armed and self.executor.running:
-            tau, events = self.executor.step(self.t, eta, nu, self.period)
+            try:
+                tau, events = self.executor.step(self.t, eta, nu, self.period)
+            except Exception as e:  # nothing thrown inside a tick may end the process: safe state, report
+                logs.event("tick_error", logging.ERROR, error=repr(e))
+                tau, events = np.zeros(6), [Fault(f"internal error in the control step: {type(e).__name__}: {e}")]
             for e in events:
                 if isinstance(e, ItemReached):
                     self.reached.append(e.seq)
@@ -507,24 +561,43 @@ class Service:
                     # where it was reached (telemetry alone may be seconds of vehicle time old in lockstep)
                     self.broadcast(self._global_position(int(self.t * 1000) & 0xFFFFFFFF, eta, nu))
                     self._send_mission_current()
-                    logs.event("item_reached", seq=e.seq, t_s=round(self.t, 2), d_e=self.executor.last.d_e)
+                    logs.event("item_reached", seq=e.seq, t_s=round(self.t, 2), distance_m=round(e.distance, 2),
+                               d_e=self.executor.last.d_e)
+                elif isinstance(e, Reacquired):
+                    self.status(mav.MAV_SEVERITY_WARNING, f"path re-acquired towards item {e.seq} "
+                                f"({e.count} of {self.limits.reacquire_max}): {e.reason}")
                 elif isinstance(e, Fault):
                     if self.fault != e.reason:
                         self.status(mav.MAV_SEVERITY_CRITICAL, f"controller fault: {e.reason}; holding")
                     self.fault = e.reason
                     self._hold()
+                    self.mission_state = mav.MISSION_STATE_PAUSED
+                    self._send_mission_current()
                     tau = np.zeros(6)
                 elif isinstance(e, Completed):
                     self.mission_state = mav.MISSION_STATE_COMPLETE
                     self._hold()
-                    self.status(mav.MAV_SEVERITY_INFO, "mission complete: holding")
+                    ex = self.executor
+                    self.status(mav.MAV_SEVERITY_INFO, f"mission complete: {len(self.reached)} items, {ex.flown:.0f} m "
+                                f"in {self.t - ex.t_start:.0f} s, {ex.reacquisitions} re-acquisitions; holding")
                     self._send_mission_current()
+                    logs.event("mission_summary", items_reached=len(self.reached), flown_m=round(ex.flown, 1),
+                               duration_s=round(self.t - ex.t_start, 1), reacquisitions=ex.reacquisitions,
+                               jitter_p99_ms=self.jitter.stats()["p99_ms"])
+            if not np.all(np.isfinite(tau)):
+                tau = np.zeros(6)
         elif self.mode == HOLD and self.armed:
             # an underactuated torpedo cannot keep station: no thrust, level the vehicle
             k = self.executor.base_gains.fallback_rate_gain
             tau = np.array([0.0, 0.0, 0.0, -k * nu[3], -k * nu[4], -k * nu[5]])
         self.tau = tau
-        self.backend.apply(tau)
+        try:
+            self.backend.apply(tau)
+        except Exception as e:
+            logs.event("backend_error", logging.ERROR, error=repr(e))
+            if self.mode == AUTO:
+                self.fault = f"backend: {e}"
+                self._hold()
 
     # -- main loop -----------------------------------------------------------------------
     def poll(self, timeout: float) -> None:
@@ -567,8 +640,14 @@ class Service:
                 now, lateness = self.clock(), 0.0
             t0 = self.clock()
             self.control_tick()
-            if hasattr(self.backend, "advance"):
-                self.backend.advance(self.period)
+            if hasattr(self.backend, "advance") and not self._backend_failed:
+                try:
+                    self.backend.advance(self.period)
+                except Exception as e:  # e.g. SimulationError: the plant left its valid range
+                    logs.event("backend_error", logging.ERROR, error=repr(e))
+                    self.status(mav.MAV_SEVERITY_CRITICAL, f"vehicle model stopped: {e}; holding")
+                    self.fault, self._backend_failed = f"backend: {e}", True
+                    self._hold()
             self.t += self.period
             # telemetry at its configured rates in vehicle time when running in real time; faster
             # than real time it follows the wall clock, so a ground station is never flooded

@@ -5,15 +5,22 @@ Sections and keys (defaults in ``DEFAULTS``):
 [mavlink]   listen ("udpin" address the vehicle binds, default 0.0.0.0:14550 for
             serve, 127.0.0.1:14550 for sitl), sysid, compid, max_items,
             local_int_scale (x/y scale of MAV_FRAME_LOCAL_NED in MISSION_ITEM_INT),
-            tlog (path of a telemetry log, "" = none)
+            tlog (path of a telemetry log, "" = none), home_item ("auto": item 0 in
+            MAV_FRAME_GLOBAL in front of relative-frame items is ArduPilot's home item,
+            stored but never flown; "yes" / "no" force it)
 [telemetry] rate of each stream in Hz (0 = off)
 [control]   rate_hz (default: the sampled-data check's admissible default, 50),
             window (way-points per planning window), planner ("bspline"|"quintic"),
-            speed (u0*, m/s), delta, k1, c_u, k2 (the section 7.1.2 set by default),
+            speed (the surge speed held, m/s; u0* = speed exp(u3* delta)), delta, k1, c_u, k2 (the section 7.1.2 set by default),
             k3 ("auto": the dissertation's 580 on every axis, lowered where the
             sampled-data check requires it at rate_hz; or 3 explicit gains, which
             the service refuses to run if the check rejects them),
             disturbance_bound (N, N m per DOF, for the projection)
+[mission]   turn_radius ("auto": derived from the preset at control.speed, or metres),
+            max_climb_deg (flight-path angle limit), spacing (m between shaped samples),
+            acceptance_radius (m, for items with param2 = 0), max_first_distance (m; a
+            mission whose first way-point is farther is refused at start), reacquire_max
+            (path re-acquisitions per way-point before a fault holds the vehicle)
 [vehicle]   preset (vehicle_sim preset name or TOML path)
 [home]      lat, lon, alt (origin of the local NED frame)
 [sitl]      speedup (1 = real time, N, or 0 = as fast as possible), integrator,
@@ -38,13 +45,15 @@ __all__ = ["DEFAULTS", "ConfigError", "load_config", "parse_override"]
 
 DEFAULTS: dict = {
     "mavlink": {"listen": "0.0.0.0:14550", "sysid": 1, "compid": 1, "max_items": 1000, "local_int_scale": 1e4,
-                "tlog": ""},
+                "tlog": "", "home_item": "auto"},
     "telemetry": {"heartbeat": 1.0, "sys_status": 1.0, "attitude": 10.0, "local_position_ned": 5.0,
                   "global_position_int": 5.0, "vfr_hud": 2.0, "nav_controller_output": 2.0, "mission_current": 1.0,
                   "servo_output_raw": 5.0, "named_value_float": 2.0},
     "control": {"rate_hz": 50.0, "window": 7, "planner": "bspline", "speed": 0.6344, "delta": 0.22, "k1": 0.1,
                 "c_u": 1.0, "k2": [0.1, 0.1, 0.1], "k3": "auto",
                 "disturbance_bound": [1.0, 1.0, 2.0, 0.0, 0.0, 1.0]},
+    "mission": {"turn_radius": "auto", "max_climb_deg": 25.0, "spacing": 3.0, "acceptance_radius": 2.0,
+                "max_first_distance": 1000.0, "reacquire_max": 3},
     "vehicle": {"preset": "torpedo-2.3m"},
     "home": {"lat": 47.3977, "lon": 8.5456, "alt": 0.0},
     "sitl": {"speedup": 1.0, "integrator": "rk4", "plant_step": 0.005, "seed": 0, "disturbance": "none",
@@ -68,6 +77,10 @@ def _check(base: dict, new: dict, where: str) -> None:
             if not (v == "auto" or (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and x > 0
                                                                                for x in v))):
                 raise ConfigError(f"{key} must be \"auto\" or a list of 3 positive numbers, got {v!r}")
+            continue
+        if key == "mission.turn_radius":
+            if not (v == "auto" or (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0)):
+                raise ConfigError(f"{key} must be \"auto\" or a positive number of metres, got {v!r}")
             continue
         if isinstance(b, dict):
             if not isinstance(v, dict):
@@ -146,6 +159,15 @@ def _validate(c: dict) -> None:
         raise ConfigError(f"control.window must be >= 4, got {c['control']['window']}")
     if c["control"]["planner"] not in ("bspline", "quintic"):
         raise ConfigError("control.planner must be 'bspline' or 'quintic'")
+    m = c["mission"]
+    if not 0 < m["max_climb_deg"] < 90:
+        raise ConfigError(f"mission.max_climb_deg must be in (0, 90), got {m['max_climb_deg']}")
+    for key in ("spacing", "max_first_distance"):
+        pos(f"mission.{key}", m[key])
+    if not (m["acceptance_radius"] >= 0 and m["reacquire_max"] >= 0):
+        raise ConfigError("mission.acceptance_radius and mission.reacquire_max must be >= 0")
+    if c["mavlink"]["home_item"] not in ("auto", "yes", "no"):
+        raise ConfigError("mavlink.home_item must be 'auto', 'yes' or 'no'")
     if c["sitl"]["speedup"] < 0:
         raise ConfigError("sitl.speedup must be >= 0 (0 = as fast as possible)")
     if c["sitl"]["disturbance"] not in ("none", "u-on"):

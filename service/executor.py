@@ -1,25 +1,35 @@
-"""Mission execution: way-points -> planning window -> path-following controller.
+"""Mission execution: items -> legs -> shaping -> planning window -> path-following controller.
 
-Starting: the mission's position items are converted to local NED (home
-origin) and streamed into the B-spline window as the path variable advances
-(``WaypointFeeder``). If the vehicle is more than 4 m from the first way-point,
-a start point 2 m ahead of the vehicle along its heading is prepended (the
-dissertation's initial condition: the virtual target d_e = 2 m ahead, gamma = 0),
-with the start tangent along the heading.
+Start: the mission's items become legs (``flightplan``), the legs shaping
+targets (``planner.shaping``: fly-by arcs of radius >= R_min, fly-over turns,
+helices where a leg is steeper than the flight-path limit, a lead-in from the
+vehicle's pose), whose evenly spaced samples stream into the window planner as
+the path variable advances (``planner.feeder``). The path starts 2 m ahead of
+the vehicle along its heading (the dissertation's initial condition: the
+virtual target d_e = 2 m ahead, gamma = 0).
+
+Speed: the configured speed and DO_CHANGE_SPEED are the surge speed the vehicle
+*holds*. The speed profile (5.170) scales u0* by exp(-u3* d_e) and the law holds
+d_e at delta, so u0* = speed exp(u3* delta); the start transient (1 - u1* exp(-u2* t))
+is kept.
 
 Growing mission: an upload whose first items equal the running mission (all
-fields but ``current``) *extends* it; the new way-points are appended to the
-window without touching the committed path, provided the tail was not yet
-committed. Any other change (a different mission, an edit of a way-point
-already streamed, or an extension that came too late) *restarts*: the path is
-replanned from the vehicle's position through the remaining way-points, from
-the first way-point ahead of the vehicle, and a STATUSTEXT says so.
+fields but ``current``) *extends* it: the new legs are pushed into the shaper
+without touching the committed path, provided the shaper's end was not yet
+committed. Any other change *restarts*: replanned from the vehicle's pose
+through the first leg ahead of it, with a STATUSTEXT.
 
-Reached: way-point k counts as reached when the vehicle is within its
-acceptance radius (param2 > 0), or else at its closest approach once the
-virtual target has passed it; items are reported strictly in order. After the
-last way-point the executor reports completion and the service switches to HOLD.
-DO_CHANGE_SPEED sets the speed u0* from the preceding way-point on.
+Reached: a leg is reached inside its acceptance radius once the path variable
+is near its anchor (the path point closest to it), or else at the vehicle's
+closest approach once the virtual target has passed the anchor; an orbit when
+the virtual target has completed it. Items are reported strictly in order.
+
+Re-acquisition: a controller state on a singular set (virtual target not
+ahead, straight above/below, d_e = 0) replans from the vehicle's pose to the
+leg ahead (same rule as a restart, adaptive estimates kept), up to
+``reacquire_max`` times per leg; only then the executor reports a Fault and the
+service holds. An attitude fault (|theta| > 80 deg) first lets the fallback
+level the vehicle (|theta| < 30 deg, at most 20 s), then re-acquires.
 """
 
 from __future__ import annotations
@@ -29,13 +39,25 @@ from dataclasses import astuple, dataclass, replace
 
 import numpy as np
 
-from ..control import BacksteppingController, UnderactuatedGains
-from .feeder import WaypointFeeder
-from .mission import MissionItem, Waypoint, to_waypoints
+from ..control import BacksteppingController, PlannedPath, UnderactuatedGains
+from ..control.backstepping import AdaptiveState
+from ..planner.feeder import SampleFeeder
+try:
+    from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target, shape
+except ImportError:  # TEMPORARY while planner/shaping.py is being written
+    MissionShaper = Pose = ShapeLimits = Target = shape = None
 
-__all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "extends"]
+    class ShapingError(ValueError):
+        pass
+from .flightplan import FlightPlan, Leg, build_plan
+from .mission import MissionError, MissionItem
+
+__all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "Reacquired", "MissionLimits",
+           "extends", "u0_for_speed"]
 
 START_AHEAD = 2.0  # m
+LEVEL_PITCH = math.radians(30.0)
+LEVEL_TIMEOUT = 20.0  # s
 
 
 class ExecutionError(RuntimeError):
@@ -45,6 +67,7 @@ class ExecutionError(RuntimeError):
 @dataclass(frozen=True)
 class ItemReached:
     seq: int
+    distance: float = 0.0  # from the vehicle to the item's point when reported
 
 
 @dataclass(frozen=True)
@@ -55,6 +78,36 @@ class Completed:
 @dataclass(frozen=True)
 class Fault:
     reason: str
+
+
+@dataclass(frozen=True)
+class Reacquired:
+    seq: int
+    reason: str
+    count: int
+
+
+@dataclass(frozen=True)
+class MissionLimits:
+    """What the mission stage needs to know about the vehicle and the operator's rules."""
+
+    turn_radius: float = 5.0  # R_min, m
+    max_climb_deg: float = 25.0
+    spacing: float = 3.0
+    acceptance: float = 2.0  # m, for items with param2 = 0
+    max_first_distance: float = 1000.0  # m (PX4 MIS_DIST_1WP)
+    reacquire_max: int = 3  # per leg
+    home_rule: str = "auto"
+    max_speed: float = math.inf
+
+    @property
+    def shape_limits(self) -> ShapeLimits:
+        return ShapeLimits(turn_radius=self.turn_radius, max_climb_deg=self.max_climb_deg, spacing=self.spacing)
+
+
+def u0_for_speed(speed: float, gains: UnderactuatedGains) -> float:
+    """u0* of (5.170) that makes the vehicle hold ``speed`` in steady state (d_e = delta)."""
+    return speed * math.exp(gains.speed.u3 * gains.delta)
 
 
 def _same(a: MissionItem, b: MissionItem) -> bool:
@@ -69,58 +122,128 @@ def extends(old, new) -> bool:
     return len(new) > len(old) and all(_same(a, b) for a, b in zip(old, new))
 
 
+def _target(leg: Leg, key: int) -> Target:
+    return Target(ned=leg.ned, key=key, acceptance=leg.acceptance, pass_radius=leg.pass_radius, through=leg.through,
+                  orbit_turns=leg.orbit_turns, orbit_radius=leg.orbit_radius)
+
+
 class Executor:
     def __init__(self, lumped: dict, gains: UnderactuatedGains, disturbance_bound=(1.0,) * 6, window: int = 7,
-                 kind: str = "bspline"):
+                 kind: str = "bspline", limits: MissionLimits | None = None, speed: float | None = None):
         self.lumped, self.base_gains, self.bound = lumped, gains, disturbance_bound
         self.window, self.kind = window, kind
+        self.limits = limits or MissionLimits()
+        self.default_speed = speed if speed is not None else gains.speed.u0 * math.exp(-gains.speed.u3 * gains.delta)
+        self.speed = self.default_speed
         self.running = False
         self.items: tuple = ()
         self.home = None
-        self.waypoints: list[Waypoint] = []
-        self.next_wp = 0  # index into waypoints of the next not-yet-reached one
+        self.legs: list[Leg] = []
+        self.next_leg = 0  # index into legs of the next not-yet-reached one
         self.last = None  # latest diagnostics
         self.current_seq = 0
+        self.reacquisitions = 0
+        self.notes: list[str] = []
+
+    # -- checks ----------------------------------------------------------------
+    def plan(self, items, home, first_seq: int = 0, start_ned=(0.0, 0.0, 0.0)) -> FlightPlan:
+        L = self.limits
+        return build_plan(items, home, first_seq=first_seq, home_rule=L.home_rule, acceptance=L.acceptance,
+                          turn_radius=L.turn_radius, speed=self.default_speed, start_ned=start_ned,
+                          max_speed=L.max_speed)
+
+    def check(self, items, home) -> None:
+        """The whole mission at upload: legs build and shape (MissionError with the reason otherwise)."""
+        if not items:
+            return
+        try:
+            fp = self.plan(items, home)
+        except MissionError as e:
+            if e.code == 30 and "no navigation item" in str(e):  # DO-only missions are stored, refused at start
+                return
+            raise
+        targets = [_target(replace(leg, orbit_turns=min(leg.orbit_turns, 1.0)), k) for k, leg in enumerate(fp.legs)]
+        try:
+            shape(targets, self.limits.shape_limits)
+        except ShapingError as e:
+            raise MissionError(1, f"mission cannot be shaped into a flyable path: {e}") from None
 
     # -- start / stop ---------------------------------------------------------
     def start(self, items, home, t: float, eta, first_seq: int = 0) -> None:
-        wps = to_waypoints(items, home)
-        wps = [w for w in wps if w.seq >= first_seq]
-        if not wps:
-            raise ExecutionError("mission has no way-point to go to")
-        self.items, self.home = tuple(items), home
-        self._plan(wps, t, eta)
-
-    def _plan(self, wps: list[Waypoint], t: float, eta) -> None:
         eta = np.asarray(eta, float)
-        pos, psi = eta[:3], eta[5]
-        first = np.array(wps[0].ned)
-        heading = np.array([math.cos(psi), math.sin(psi), 0.0])
-        pts = [w.ned for w in wps]
-        offset = 0
-        v0 = None
-        if np.linalg.norm(first - pos) > 2 * START_AHEAD:
-            start = pos + START_AHEAD * heading
-            pts = [tuple(start)] + pts
-            offset = 1
-            v0 = heading * np.linalg.norm(first - start)
         try:
-            self.feeder = WaypointFeeder(pts, self.kind, self.window, v0=v0)
-        except ValueError as e:
+            fp = self.plan(items, home, first_seq, tuple(eta[:3]))
+        except MissionError as e:
+            raise ExecutionError(str(e)) from None
+        d = float(np.linalg.norm(np.array(fp.legs[0].ned) - eta[:3]))
+        if d > self.limits.max_first_distance:
+            raise ExecutionError(f"first way-point (item {fp.legs[0].seq}) is {d:.0f} m away, limit "
+                                 f"{self.limits.max_first_distance:.0f} m (mission.max_first_distance): wrong home?")
+        self.items, self.home = tuple(items), home
+        self.legs, self.notes = fp.legs, fp.notes
+        self.speed = self.default_speed
+        self._speed_queue: list = []
+        self._queue_changes(fp.initial_speed, t)
+        self._reacq: dict[int, int] = {}
+        self.reacquisitions = 0
+        self.flown, self.t_start, self._last_pos = 0.0, t, eta[:3].copy()
+        self._plan_from(0, t, eta, None)
+
+    def _plan_from(self, k: int, t: float, eta, keep: AdaptiveState | None) -> None:
+        """Shape legs[k:] from the vehicle's pose and restart path following on it."""
+        eta = np.asarray(eta, float)
+        psi = float(eta[5])
+        start = eta[:3] + START_AHEAD * np.array([math.cos(psi), math.sin(psi), 0.0])
+        shaper = MissionShaper(self.limits.shape_limits, Pose(tuple(start), psi))
+        for j in range(k, len(self.legs)):
+            shaper.push(_target(self.legs[j], j))
+        try:
+            self.feeder = SampleFeeder(shaper, self.kind, self.window)
+        except (ValueError, ShapingError) as e:
             raise ExecutionError(f"cannot plan the mission: {e}") from e
-        self.waypoints, self.offset = wps, offset
-        speed = next((w.speed for w in wps[:1] if w.speed), None)
-        gains = self.base_gains if speed is None else replace(self.base_gains, speed=replace(self.base_gains.speed, u0=speed))
+        self.ref = PlannedPath(self.feeder.path)
+        gains = replace(self.base_gains, speed=replace(self.base_gains.speed, u0=u0_for_speed(self.speed,
+                                                                                             self.base_gains)))
         self.ctrl = BacksteppingController(gains, self.lumped, self.bound)
-        self.state = self.ctrl.initial_state(0.0, 0.0)  # estimates start at the nominal values
+        fresh = self.ctrl.initial_state(0.0, 0.0)  # estimates start at the nominal values
+        self.state = fresh if keep is None else replace(keep, sigma=0.0)
         self.t0 = t
-        self.next_wp = 0
+        self.next_leg = k
         self._closest = math.inf
+        self._levelling_since = None
         self.running = True
-        self.current_seq = wps[0].seq
+        self.current_seq = self.legs[k].seq
 
     def stop(self) -> None:
         self.running = False
+
+    # -- speed ----------------------------------------------------------------
+    def _queue_changes(self, changes, t: float) -> None:
+        for ch in changes:
+            self._speed_queue.append((ch, t + ch.delay))
+
+    def _apply_speed(self, speed: float | None) -> None:
+        self.speed = self.default_speed if speed is None else speed
+        if self.running:
+            u0 = u0_for_speed(self.speed, self.base_gains)
+            self.ctrl.gains = replace(self.ctrl.gains, speed=replace(self.ctrl.gains.speed, u0=u0))
+
+    def set_speed(self, speed: float) -> None:
+        """DO_CHANGE_SPEED as a command: the held speed from now on."""
+        self._apply_speed(speed)
+
+    def _run_speed_queue(self, t: float, pos) -> None:
+        if not self._speed_queue:
+            return
+        nxt = self.legs[self.next_leg].ned if self.next_leg < len(self.legs) else None
+        keep = []
+        for ch, due in self._speed_queue:
+            near = ch.distance <= 0 or (nxt is not None and math.dist(pos, nxt) <= ch.distance)
+            if t >= due and near:
+                self._apply_speed(ch.speed)
+            else:
+                keep.append((ch, due))
+        self._speed_queue = keep
 
     # -- mission changes while running ------------------------------------------
     def update_mission(self, items, home, t: float, eta) -> str | None:
@@ -129,68 +252,126 @@ class Executor:
             self.items, self.home = tuple(items), home
             return None
         old = self.items
-        if extends(old, items):
-            new_wps = to_waypoints(items[len(old):], home)  # only the appended items: cheap in the loop
-            if self.feeder.extend([w.ned for w in new_wps]):
-                self.items = tuple(items)
-                self.waypoints += new_wps
-                return f"mission extended to {len(items)} items"
-        self.items, self.home = tuple(items), home
-        wps = to_waypoints(items, home)
-        if not wps:
+        if extends(old, items) and not any(leg.terminal or leg.orbit_unlimited for leg in self.legs[-1:]):
+            try:
+                fp = self.plan(items, home, start_ned=tuple(np.asarray(eta, float)[:3]))
+            except MissionError:
+                fp = None
+            n = len(self.legs)
+            if fp is not None and fp.legs[:n] == self.legs[:n] and len(fp.legs) > n:
+                new = fp.legs[n:]
+                if self.feeder.extend([_target(leg, n + j) for j, leg in enumerate(new)]):
+                    self.items = tuple(items)
+                    self.legs = self.legs[:n] + new
+                    return f"mission extended to {len(items)} items"
+        eta = np.asarray(eta, float)
+        try:
+            fp = self.plan(items, home, start_ned=tuple(eta[:3]))
+        except MissionError as e:
             self.running = False
-            return "mission changed while running: no way-points left, holding"
-        k = self._first_ahead(wps, eta)
-        self._plan(wps[k:], t, eta)
-        return f"mission changed while running: restarting at item {wps[k].seq}"
+            self.items, self.home = tuple(items), home
+            return f"mission changed while running: {e}; holding"
+        self.items, self.home = tuple(items), home
+        self.legs = fp.legs
+        k = self._first_ahead(eta)
+        self._plan_from(k, t, eta, self.state)
+        return f"mission changed while running: restarting at item {self.legs[k].seq}"
 
     def set_current(self, seq: int, t: float, eta) -> str | None:
-        wps = to_waypoints(self.items, self.home)
-        rest = [w for w in wps if w.seq >= seq]
-        if not rest:
-            return f"no way-point at or after item {seq}"
+        try:
+            fp = self.plan(self.items, self.home, seq, tuple(np.asarray(eta, float)[:3]))
+        except MissionError as e:
+            return str(e)
         if self.running:
-            self._plan(rest, t, eta)
-        self.current_seq = rest[0].seq
+            self.legs = fp.legs
+            self._plan_from(0, t, eta, self.state)
+        self.current_seq = fp.legs[0].seq
         return None
 
-    @staticmethod
-    def _first_ahead(wps, eta) -> int:
+    def _first_ahead(self, eta) -> int:
         pos, psi = np.asarray(eta[:3], float), float(eta[5])
-        d = [np.linalg.norm(np.array(w.ned) - pos) for w in wps]
-        k = int(np.argmin(d))
-        ahead = (np.array(wps[k].ned) - pos)[:2] @ [math.cos(psi), math.sin(psi)]
-        return min(k + 1, len(wps) - 1) if ahead < 0 else k
+        pts = np.array([leg.ned for leg in self.legs])
+        k = int(np.argmin(np.linalg.norm(pts - pos, axis=1)))
+        ahead = (pts[k] - pos)[:2] @ [math.cos(psi), math.sin(psi)]
+        return min(k + 1, len(self.legs) - 1) if ahead < 0 else k
 
     # -- control step -----------------------------------------------------------
+    def _reach_sigma(self, k: int) -> float | None:
+        """Sigma at which leg k counts as passed (its anchor; the end of its orbit)."""
+        s = self.feeder.anchors.get(k)
+        if s is None:
+            return None
+        leg = self.legs[k]
+        if leg.orbit_turns > 0:
+            r = max(abs(leg.orbit_radius), self.limits.turn_radius)
+            s += leg.orbit_turns * 2.0 * math.pi * r / self.limits.spacing
+        return s
+
     def step(self, t: float, eta, nu, h: float):
         """One control period: tau and the events it produced."""
         events = []
-        tau, self.state, d = self.ctrl.step(t - self.t0, eta, nu, self.state, self.feeder.ref, h)
+        tau, self.state, d = self.ctrl.step(t - self.t0, eta, nu, self.state, self.ref, h)
         self.last = d
         if d.fault:
-            events.append(Fault(d.fault))
+            return self._on_fault(t, eta, tau, d.fault, events)
+        self._levelling_since = None
         self.feeder.update(self.state.sigma)
+        self.ref.final = self.feeder.finished
         pos = np.asarray(eta[:3], float)
-        while self.next_wp < len(self.waypoints):
-            w = self.waypoints[self.next_wp]
-            dist = float(np.linalg.norm(np.array(w.ned) - pos))
-            passed = self.state.sigma >= float(self.next_wp + self.offset)  # way-point k sits at sigma = k - 1e-9
-            last = self.next_wp == len(self.waypoints) - 1
-            reached = (w.acceptance_radius > 0 and dist <= w.acceptance_radius) or (
-                passed and (dist > self._closest + 1e-6 or (last and d.arrived)))
+        self.flown += float(np.linalg.norm(pos - self._last_pos))
+        self._last_pos = pos
+        sigma = self.state.sigma
+        while self.next_leg < len(self.legs):
+            k = self.next_leg
+            leg = self.legs[k]
+            s_pass = self._reach_sigma(k)
+            if s_pass is None:
+                break
+            dist = float(np.linalg.norm(np.array(leg.ned) - pos))
+            last = k == len(self.legs) - 1
+            passed = sigma >= s_pass
+            if leg.orbit_turns > 0:
+                reached = passed
+            else:
+                near = sigma >= s_pass - leg.acceptance / self.limits.spacing - 1.0
+                reached = (near and leg.acceptance > 0 and dist <= leg.acceptance) or (
+                    passed and (dist > self._closest + 1e-6 or (last and d.arrived)))
             if not reached:
                 self._closest = min(self._closest, dist) if passed else math.inf
                 break
-            events.append(ItemReached(w.seq))
-            self.next_wp += 1
+            if leg.report:
+                events.append(ItemReached(leg.seq, dist))
+            self._queue_changes(leg.speed_changes, t)
+            self.next_leg += 1
             self._closest = math.inf
-            if self.next_wp < len(self.waypoints):
-                nxt = self.waypoints[self.next_wp]
-                self.current_seq = nxt.seq
-                if nxt.speed:
-                    self.ctrl.gains = replace(self.ctrl.gains, speed=replace(self.ctrl.gains.speed, u0=nxt.speed))
-        if self.next_wp >= len(self.waypoints):
+            if self.next_leg < len(self.legs):
+                self.current_seq = self.legs[self.next_leg].seq
+        self._run_speed_queue(t, pos)
+        if self.next_leg >= len(self.legs):
             self.running = False
             events.append(Completed())
+        return tau, events
+
+    def _on_fault(self, t, eta, tau, reason: str, events):
+        eta = np.asarray(eta, float)
+        k = min(self.next_leg, len(self.legs) - 1)
+        if abs(eta[4]) > LEVEL_PITCH:  # let the fallback level the vehicle first
+            if self._levelling_since is None:
+                self._levelling_since = t
+            if t - self._levelling_since <= LEVEL_TIMEOUT:
+                return tau, events
+        n = self._reacq.get(k, 0)
+        if n >= self.limits.reacquire_max:
+            self.running = False
+            events.append(Fault(f"{reason} (after {n} re-acquisitions at item {self.legs[k].seq})"))
+            return tau, events
+        self._reacq[k] = n + 1
+        self.reacquisitions += 1
+        try:
+            self._plan_from(k, t, eta, self.state)
+        except ExecutionError as e:
+            self.running = False
+            events.append(Fault(f"{reason}; re-acquisition failed: {e}"))
+            return tau, events
+        events.append(Reacquired(self.legs[self.next_leg].seq, reason, n + 1))
         return tau, events

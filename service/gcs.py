@@ -53,6 +53,7 @@ class GroundStation:
         self.timeout, self.retries = timeout, retries
         self.seen: list = []  # every message received, in order (for the tests)
         self._last_hb = 0.0
+        self._chunks: dict = {}  # STATUSTEXT id -> {chunk_seq: bytes}
 
     @property
     def mav(self):
@@ -79,9 +80,23 @@ class GroundStation:
             m = self.conn.recv_match(blocking=True, timeout=min(left, 0.1))
             if m is None or m.get_type() == "BAD_DATA":
                 continue
+            if m.get_type() == "STATUSTEXT" and getattr(m, "id", 0):
+                m = self._reassemble(m)  # MAVLink 2 chunked text: deliver it whole
+                if m is None:
+                    continue
             self.seen.append(m)
             if (types is None or m.get_type() in types) and (cond is None or cond(m)):
                 return m
+
+    def _reassemble(self, m):
+        raw = m.text.encode() if isinstance(m.text, str) else bytes(m.text)
+        chunks = self._chunks.setdefault(m.id, {})
+        chunks[m.chunk_seq] = raw.rstrip(b"\x00")
+        if len(chunks[m.chunk_seq]) == 50:
+            return None
+        whole = self._chunks.pop(m.id)
+        m.text = b"".join(whole[k] for k in sorted(whole)).decode(errors="replace")
+        return m
 
     def said(self, text: str, timeout: float = 2.0) -> bool:
         """Did the vehicle send (or does it send within timeout) a STATUSTEXT containing text?"""

@@ -187,10 +187,10 @@ def test_garbage_and_truncated_frames_do_not_stop_the_service(svc):
 
 def test_commands_modes_params_and_requests(svc):
     g = svc.gcs()
-    assert g.set_mode(2) == mav.MAV_RESULT_DENIED  # AUTO while disarmed
+    assert g.set_mode(3) == mav.MAV_RESULT_DENIED  # AUTO while disarmed
     assert g.said("disarmed")
     assert g.arm() == mav.MAV_RESULT_ACCEPTED
-    assert g.set_mode(2) == mav.MAV_RESULT_DENIED  # no mission
+    assert g.set_mode(3) == mav.MAV_RESULT_DENIED  # no mission
     assert g.said("no mission")
     hb = g.recv("HEARTBEAT", 3.0, cond=lambda m: m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
     assert hb.type == mav.MAV_TYPE_SUBMARINE and hb.autopilot == mav.MAV_AUTOPILOT_GENERIC

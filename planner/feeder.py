@@ -1,0 +1,75 @@
+"""Streams shaped samples into the planning window as the path variable advances.
+
+The shaping stage (``shaping.MissionShaper``) turns the mission's legs into
+evenly spaced samples; the window planner interpolates them at unit sigma
+spacing, so sample k sits at sigma = k. The first W + 1 samples are pushed at
+once and sample k + W when sigma crosses k, so the committed path stays at
+least one segment ahead (spec 8.2). The shaper's own end (``finish``: the last
+leg, which depends on nothing after it) and the planner's ``finish()`` (the
+tail ending at rest on the last sample) are deferred until sigma is within
+``finish_margin`` of the committed end: until then the mission can still grow
+(``extend``) without disturbing anything already committed.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .window import StreamingPlanner
+
+__all__ = ["SampleFeeder"]
+
+
+class SampleFeeder:
+    def __init__(self, shaper, kind: str = "bspline", window: int = 7, v0=None, finish_margin: float = 1.0):
+        self.shaper = shaper
+        self.window = window
+        self.planner = StreamingPlanner(kind, window, v0=v0)
+        self.finish_margin = finish_margin
+        self.anchors: dict[int, float] = {}  # shaping key -> sigma of the closest path point
+        self.pushed = 0
+        self.shaper_finished = False
+        self._pull(window + 1)
+        self.update(0.0)
+
+    @property
+    def path(self):
+        return self.planner.path
+
+    @property
+    def finished(self) -> bool:
+        """The committed path ends at the mission's last sample."""
+        return self.planner.finished
+
+    def _pull(self, upto: int) -> None:
+        while self.pushed < upto:
+            pts, anchors = self.shaper.take(upto - self.pushed)
+            self.anchors.update(anchors)
+            if not pts:
+                return
+            for p in pts:
+                self.planner.push(p)
+            self.pushed += len(pts)
+
+    def update(self, sigma: float) -> None:
+        want = int(math.floor(sigma)) + self.window + 1
+        self._pull(want)
+        if self.planner.finished or self.pushed >= want:
+            return
+        committed_end = self.planner.path.sigma_range[1] if self.planner.path.n_segments else 0.0
+        if self.planner.path.n_segments and sigma < committed_end - self.finish_margin:
+            return
+        if not self.shaper_finished:
+            self.shaper.finish()
+            self.shaper_finished = True
+            self._pull(want)
+        if self.shaper.done and self.pushed < want:
+            self.planner.finish()
+
+    def extend(self, targets) -> bool:
+        """Append shaping targets; False if the shaper's end was already committed (replan instead)."""
+        if self.shaper_finished:
+            return False
+        for t in targets:
+            self.shaper.push(t)
+        return True

@@ -1,0 +1,40 @@
+"""What the mission stage needs to know of the vehicle: top speed and minimum turn radius.
+
+Both are derived from the preset's lumped torpedo parameters (3.49) and its
+actuator limits, so another preset gets its own figures:
+
+* **Top speed** the propeller can hold: d1 u + d_u u^2 = 0.8 X_max (a 20 %
+  thrust reserve for the controller's transients).
+* **Minimum turn radius** at the held speed U. In a steady turn (r = U / R) the
+  sway equation of (3.49) with v_dot = 0 reads m1 U r + d2 v + d_v |v| v = 0:
+  the Munk/centripetal term is balanced by the hull's side force, so the
+  vehicle side-slips with v. The controller keeps the path only while the
+  side-slip angle stays moderate; with beta_max = 12 deg (|v| = U tan beta_max)
+  R_min = m1 U^2 / (d2 |v| + d_v v^2), never below two vehicle lengths.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["max_speed", "turn_radius", "BETA_MAX_DEG", "THRUST_RESERVE"]
+
+BETA_MAX_DEG = 12.0
+THRUST_RESERVE = 0.8
+
+
+def max_speed(params) -> float:
+    L = params.lumped()
+    x_max = sum(a.max * a.column[0] for a in params.actuators.get("underactuated", ()) if a.column[0] > 0)
+    T = THRUST_RESERVE * x_max
+    a, b = L["d_u"], L["d1"]
+    if T <= 0:
+        return 0.0
+    return (-b + math.sqrt(b * b + 4 * a * T)) / (2 * a) if a > 0 else T / b
+
+
+def turn_radius(params, speed: float) -> float:
+    L = params.lumped()
+    v = speed * math.tan(math.radians(BETA_MAX_DEG))
+    side = L["d2"] * v + L["d_v"] * v * v
+    return max(L["m1"] * speed * speed / side, 2.0 * params.length)
