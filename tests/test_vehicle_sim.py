@@ -16,9 +16,10 @@ PRESETS = ["torpedo-2.3m", "remus100"]
 
 
 def frictionless(p):
-    """No damping, W = B, CB at the CG: no dissipation, no restoring forces."""
+    """No damping, W = B, CB at the CG: no dissipation, no restoring forces; full (skew) C_A."""
     return dataclasses.replace(p, linear_damping=np.zeros((6, 6)), quadratic_damping=np.zeros(6),
-                               volume=p.mass / p.rho, r_b=p.r_g.copy())
+                               volume=p.mass / p.rho, r_b=p.r_g.copy(), hull=None, cross_flow=None, munk="full",
+                               damping_decay=np.zeros(6))
 
 
 def coupled(p):
@@ -135,7 +136,7 @@ def test_kinetic_energy_conserved_without_damping(name):
 @pytest.mark.parametrize("name", PRESETS)
 def test_kinetic_energy_strictly_decreases_with_damping(name):
     p = dataclasses.replace(load_preset(name), volume=load_preset(name).mass / load_preset(name).rho)
-    p = dataclasses.replace(p, r_b=p.r_g.copy())  # no restoring energy exchange
+    p = dataclasses.replace(p, r_b=p.r_g.copy(), munk="full")  # no restoring energy exchange; zeroed Munk terms do work
     sim = Simulator(p, "rk4", nu0=[1.0, 0.2, -0.1, 0.3, 0.1, -0.2])
     ke = np.array([kinetic(p, x[6:]) for x in sim.run(np.zeros(6), 0.01, 2000)])
     assert np.all(np.diff(ke) < 0)
@@ -286,14 +287,15 @@ def test_non_positive_definite_mass_matrix_is_refused(tmp_path):
                                            ("remus100", "underactuated")])
 def test_allocation_round_trip_and_saturation(name, set_name):
     alloc = Allocation.from_params(load_preset(name), set_name)
-    dofs = list(alloc.dofs)
+    dofs = list(alloc.served)  # REMUS: X, M, N (its roll moment is the propeller's by-product)
+    assert dofs == ([0, 4, 5] if name == "remus100" else list(alloc.dofs))
     rng = np.random.default_rng(6)
     for _ in range(50):
         tau = np.zeros(6)
         tau[dofs] = rng.normal(size=len(dofs)) * 0.05
         res = alloc.allocate(tau)
         if not res.any_saturated:
-            assert np.allclose(res.tau[dofs], tau[dofs], atol=1e-12)
+            assert np.allclose(res.tau[dofs], tau[dofs], atol=1e-10)
         assert np.all(res.command >= alloc.lo) and np.all(res.command <= alloc.hi)
         assert np.all(np.abs(res.normalised) <= 1)
     big = np.zeros(6)
@@ -308,3 +310,123 @@ def test_remus_fins_produce_their_side_forces():
     assert res.tau[5] == pytest.approx(1.0) and res.tau[1] == pytest.approx(-1.25)
     with pytest.raises(ValueError, match="actuator set"):
         Allocation.from_params(load_preset("remus100"), "fully_actuated")
+
+
+# -- actuator models and the optional hydrodynamic terms ---------------------------------------
+from auvmission.vehicle_sim.actuators import ActuatorSet  # noqa: E402
+
+
+def with_options(p, munk, planes):
+    from auvmission.vehicle_sim.params import CrossFlow, HullLiftDrag
+
+    return dataclasses.replace(p, munk=munk, damping_decay=np.array([3.0, 2.0, 1.0, 0.0, 0.5, 0.0]),
+                               hull=HullLiftDrag(2 * p.radius, 0.7 * p.length * 2 * p.radius, 0.05, 0.7),
+                               cross_flow=CrossFlow(p.length, 2 * p.radius, 2 * p.radius, 1.2, 7, planes))
+
+
+@pytest.mark.parametrize("munk", ["full", "zero_pitch", "zero_pitch_yaw"])
+@pytest.mark.parametrize("planes", [("horizontal",), ("horizontal", "vertical")])
+def test_optional_terms_kernel_equals_matrix_form(munk, planes):
+    p = with_options(coupled(load_preset("torpedo-2.3m")), munk, planes)
+    rng = np.random.default_rng(7)
+    for with_current in (False, True):
+        f, fb = make_rhs(p, with_current), make_rhs(p, with_current, batch=True)
+        X, tau = rng.normal(size=(12, 30)) * 0.5, rng.normal(size=(6, 30)) * 10
+        vc = rng.normal(size=3) * 0.3 if with_current else np.zeros(3)
+        ref = model.state_dot(p, X.T, tau.T, vc)
+        extra = list(vc) if with_current else []
+        for k in range(30):
+            assert np.allclose(f(*X[:, k], *tau[:, k], *extra), ref[k], rtol=1e-12, atol=1e-11 * np.abs(ref[k]).max())
+        assert np.allclose(np.array(fb(*X, *tau, *extra)).T, ref, rtol=1e-12, atol=1e-10)
+
+
+def test_munk_option_zeroes_exactly_fossens_entries():
+    """C_A as Fossen's matrix [[0, -S(p1)], [-S(p1), -S(p2)]] with the listed entries set to zero."""
+    p = coupled(load_preset("remus100"))
+    nu = np.random.default_rng(8).normal(size=6)
+    p1, p2 = (p.M_A @ nu)[:3], (p.M_A @ nu)[3:]
+    from auvmission.vehicle_sim.params import MUNK_ZEROED, skew
+
+    for opt in MUNK_ZEROED:
+        C = np.block([[np.zeros((3, 3)), -skew(p1)], [-skew(p1), -skew(p2)]])
+        for i, j in MUNK_ZEROED[opt]:
+            C[i, j] = 0.0
+        got = model.coriolis_times(p.M_A, nu) - model.munk_removed(dataclasses.replace(p, munk=opt), nu)
+        assert np.allclose(got, C @ nu, rtol=1e-13, atol=1e-13)
+
+
+def test_hull_lift_is_perpendicular_to_the_flow_and_cross_flow_opposes_sway():
+    p = load_preset("remus100")
+    nu = np.array([1.5, 0.0, 0.1, 0, 0, 0])
+    F = model.hull_lift_drag(p, nu)
+    drag_only = model.hull_lift_drag(dataclasses.replace(p, hull=dataclasses.replace(p.hull, cd0=0.0)), nu)
+    assert F[0] < 0 and F[2] < 0 and F[1] == 0  # drag back, lift opposes w
+    # with CD_0 = 0 what remains is lift plus induced drag; lift alone is perpendicular to the flow
+    assert abs(drag_only[[0, 2]] @ nu[[0, 2]]) < abs(F[[0, 2]] @ nu[[0, 2]])
+    cf = model.cross_flow(p, np.array([1.0, 0.2, 0, 0, 0, 0]))
+    assert cf[1] < 0 and abs(cf[5]) < 1e-12 and cf[2] == 0
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_generated_actuator_forces_equal_the_readable_model(name):
+    p = load_preset(name)
+    for set_name in p.actuators:
+        A = ActuatorSet.from_params(p, set_name)
+        f, fb = A.make_force_fn(), A.make_force_fn(batch=True)
+        rng = np.random.default_rng(9)
+        S = rng.uniform(A.lo, A.hi, size=(40, A.n))
+        V = rng.normal(size=(40, 3)) * np.array([1.0, 0.2, 0.2]) + np.array([1.0, 0, 0])
+        for k in range(40):
+            ref = A.forces(np.r_[V[k], 0, 0, 0], S[k])
+            assert np.allclose(f(*V[k], *S[k]), ref, rtol=1e-12, atol=1e-12)
+        batch = np.array(fb(*V.T, *S.T)).T
+        assert np.allclose(batch, [A.forces(np.r_[V[k], 0, 0, 0], S[k]) for k in range(40)], rtol=1e-12, atol=1e-12)
+
+
+def test_remus_fins_scale_with_the_flow_and_propeller_with_the_advance_number():
+    p = load_preset("remus100")
+    A = ActuatorSet.from_params(p)
+    rud = [0.1, 0.0, 0.0]
+    f1, f2 = A.forces([1.0, 0, 0, 0, 0, 0], rud), A.forces([2.0, 0, 0, 0, 0, 0], rud)
+    assert f2[1] == pytest.approx(4 * f1[1]) and f2[5] == pytest.approx(4 * f1[5])
+    assert f1[5] == pytest.approx(-0.8 * f1[1]) and f1[0] < 0  # N = x_r Y, fin drag
+    T0, T2 = A.forces(np.zeros(6), [0, 0, 1525.0])[0], A.forces([2.5, 0, 0, 0, 0, 0], [0, 0, 1525.0])[0]
+    n = 1525 / 60
+    assert T0 == pytest.approx(0.9 * 1026 * 0.14 ** 4 * 0.4566 * n * n)  # bollard, K_T0
+    assert T2 == pytest.approx(0.9 * 1026 * 0.14 ** 4 * n * n * (0.4566 + (0.1798 - 0.4566) / 0.6632 * 0.944 * 2.5 / (n * 0.14)))
+    alloc = Allocation.from_params(p)
+    for u in (0.8, 1.5, 2.2):  # allocation inverts the speed-dependent fins
+        res = alloc.allocate([10.0, 0, 0, 0, 0.5, -0.3], nu=[u, 0, 0, 0, 0, 0])
+        assert not res.any_saturated and np.allclose(res.tau[[0, 4, 5]], [10.0, 0.5, -0.3], atol=1e-9)
+    res = alloc.allocate([0, 0, 0, 0, 0, 50.0])
+    assert res.saturated[0] and res.command[0] == pytest.approx(p.actuators["underactuated"][0].max)
+
+
+def test_actuator_lag_rate_limit_and_amplitude_limit(tmp_path):
+    from auvmission.vehicle_sim.params import _PRESETS
+
+    text = (_PRESETS / "remus100.toml").read_text().replace("time_constant = 0.1\n", "time_constant = 0.1\nrate_limit = 0.1\n", 1)
+    f = tmp_path / "r.toml"
+    f.write_text(text)
+    p = load_preset(f)
+    sim = Simulator(p, "rk4", nu0=[1.5, 0, 0, 0, 0, 0], actuators="underactuated", actuator0=[0, 0, 1000.0])
+    tr = sim.run_commands([1.0, 0.1, 1000.0], 0.01, 100)  # rudder command beyond its 15 deg limit
+    rud, plane, n = tr[:, 12], tr[:, 13], tr[:, 14]
+    assert np.all(np.diff(rud) <= 0.1 * 0.01 + 1e-12)  # rate-limited
+    assert rud[-1] == pytest.approx(0.1, abs=1e-9)  # 1 s at 0.1 rad/s, not yet at the limit
+    assert plane[-1] == pytest.approx(0.1 * (1 - math.exp(-10.0)), rel=1e-6)  # first-order lag, T = 0.1 s
+    assert np.allclose(n, 1000.0)
+    sim.run_commands([1.0, 0.1, 1000.0], 0.01, 400)
+    assert sim.actuator_state[0] == pytest.approx(math.radians(15), rel=1e-6)  # amplitude limit
+
+
+def test_thruster_curve_and_column_lag():
+    from auvmission.vehicle_sim.actuators import Thruster
+
+    p = load_preset()
+    th = Thruster("t", (0.5, 0.0, 0.0), (0.0, 1.0, 0.0), ((-1.0, 0.0, 1.0), (-40.0, 0.0, 60.0)), time_constant=0.2)
+    A = ActuatorSet(p, [th])
+    assert np.allclose(A.forces(np.zeros(6), [0.5]), [0, 30, 0, 0, 0, 15])
+    assert A.make_force_fn()(0, 0, 0, -0.5)[1] == pytest.approx(-20)
+    alloc = Allocation([th], (1,), p)
+    assert alloc.allocate([0, 30, 0, 0, 0, 0]).command[0] == pytest.approx(0.5)

@@ -4,7 +4,9 @@ The equations are those of ``model.py`` (same symbols, same order); the
 constant matrices M_RB, M_A, D_l, M^-1 and the restoring constants are folded
 in and their zero entries dropped, so the symmetric torpedo of Remarks
 3.2.1-3.2.5 gets the closed form automatically while a preset with CG offset
-or full added mass keeps every term. M^-1 is computed once from a Cholesky
+or full added mass keeps every term. The optional terms (Munk option, damping
+decay, hull lift/drag, cross-flow strips) are emitted only when the preset has
+them, so a preset without them gets exactly the code it had before. M^-1 is computed once from a Cholesky
 factorisation of the constant M (an explicit precomputed solve).
 
 The generated function works on Python floats (math.cos) for the single-
@@ -19,7 +21,8 @@ import math
 import numpy as np
 import scipy.linalg
 
-from .params import VehicleParams
+from .model import MUNK_ENTRY
+from .params import MUNK_ZEROED, VehicleParams
 
 __all__ = ["make_rhs", "rhs_source"]
 
@@ -90,10 +93,52 @@ def rhs_source(params: VehicleParams, with_current: bool) -> str:
         _sum([_term(zg, "st"), _term(xg, "ct * cf")]),
         _sum([_term(-xg, "ct * sf"), _term(-yg, "st")]),
     ]
+    decay = params.damping_decay
+    add = [[] for _ in range(6)]  # optional terms of the general model
+    if np.any(decay) or params.hull is not None:
+        L.append(f"    U2 = {ur} * {ur} + {vr} * {vr} + {wr} * {wr}")
+    if np.any(decay):
+        L.append("    U = sqrt(U2)")
+    for i, j in MUNK_ZEROED[params.munk]:
+        sign, k = MUNK_ENTRY[(i, j)]
+        add[i].append(f"{'+' if sign > 0 else '-'} A{k} * {rel[j]}")
+    h = params.hull
+    if h is not None:
+        L += [f"    al = atan2({wr}, {ur}); ca = cos(al); sa = sin(al)",
+              f"    qS = {0.5 * params.rho * h.area!r} * U2",
+              f"    CL = {h.cl_alpha!r} * al",
+              f"    hd = qS * ({h.cd0!r} + {1.0 / (math.pi * h.oswald * h.aspect_ratio)!r} * CL * CL); hl = qS * CL"]
+        add[0].append("+ (sa * hl - ca * hd)")
+        add[2].append("- (sa * hd + ca * hl)")
+    cf = params.cross_flow
+    if cf is not None:
+        dx = cf.length / cf.strips
+        for plane, (vel, rate, sgn, width, fi, mi) in (("horizontal", (vr, "r", "+", cf.draft, 1, 5)),
+                                                        ("vertical", (wr, "q", "-", cf.beam, 2, 4))):
+            if plane not in cf.planes:
+                continue
+            c = -0.5 * params.rho * width * cf.cd_2d * dx
+            tag = "h" if plane == "horizontal" else "v"
+            names = []
+            for k, x in enumerate(cf.stations.tolist()):
+                sx = f"{vel}" if x == 0 else f"{vel} {sgn} {x!r} * {rate}" if x > 0 else f"{vel} {'-' if sgn == '+' else '+'} {-x!r} * {rate}"
+                L.append(f"    s{tag}{k} = {sx}; a{tag}{k} = abs(s{tag}{k}) * s{tag}{k}")
+                names.append((x, f"a{tag}{k}"))
+            L.append(f"    cf{tag}F = {c!r} * ({' + '.join(n for _, n in names)})")
+            msum = " + ".join(f"{x!r} * {n}" if x > 0 else f"{x!r} * {n}" for x, n in names if x != 0).replace("+ -", "- ")
+            L.append(f"    cf{tag}M = {c if plane == 'horizontal' else -c!r} * ({msum})")
+            add[fi].append(f"+ cf{tag}F")
+            add[mi].append(f"+ cf{tag}M")
     for i in range(6):
-        damp = _sum([_term(float(c), n) for c, n in zip(D_l[i], rel)] + [_term(float(dq[i]), f"abs({rel[i]}) * {rel[i]}")])
+        lin = _sum([_term(float(c), n) for c, n in zip(D_l[i], rel)])
+        quad = _term(float(dq[i]), f"abs({rel[i]}) * {rel[i]}")
+        if decay[i]:
+            damp = _sum([f"+ ({lin}) * exp({-float(decay[i])!r} * U)", quad])
+        else:
+            damp = _sum([_term(float(c), n) for c, n in zip(D_l[i], rel)] + [quad])
         extra = f" + ({_lin(M_A[i, :3], ['c0', 'c1', 'c2'])})" if with_current else ""
-        L.append(f"    F{i} = {FORCE[i]} - ({cor[i]}) - ({damp}) - ({g[i]}){extra}")
+        more = (" " + " ".join(add[i])) if add[i] else ""
+        L.append(f"    F{i} = {FORCE[i]} - ({cor[i]}) - ({damp}) - ({g[i]}){extra}{more}")
     L += ["    return (j11 * u + j12 * v + j13 * w, j21 * u + j22 * v + j23 * w, j31 * u + j32 * v + j33 * w,",
           "            p + a * st, cf * q - sf * r, a,"]
     acc = [_lin(Minv[i], [f"F{k}" for k in range(6)]) for i in range(6)]
@@ -103,7 +148,8 @@ def rhs_source(params: VehicleParams, with_current: bool) -> str:
 
 def make_rhs(params: VehicleParams, with_current: bool = False, batch: bool = False):
     """Compile the state derivative f(*state12, *force6[, *current_ned3]) -> 12-tuple."""
-    ns = {"cos": np.cos, "sin": np.sin} if batch else {"cos": math.cos, "sin": math.sin}
+    ns = ({"cos": np.cos, "sin": np.sin, "sqrt": np.sqrt, "exp": np.exp, "atan2": np.arctan2} if batch else
+          {"cos": math.cos, "sin": math.sin, "sqrt": math.sqrt, "exp": math.exp, "atan2": math.atan2})
     src = rhs_source(params, with_current)
     exec(compile(src, f"<vehicle_sim.kernel {params.name}>", "exec"), ns)
     fn = ns["rhs"]

@@ -11,6 +11,14 @@ it reduces exactly to the dissertation's (3.29) (FIX-3). D(nu) = D_l + diag(d |n
 v_c enters through the relative velocity nu_r = nu - nu_c, nu_c = (J1^T v_c, 0),
 whose body-frame rate is nu_c_dot = (-w x nu_c, 0) (Fossen's formulation).
 
+Optional terms of the general model (preset tables, see params.py): the Munk
+option removes chosen entries of C_A(nu_r) (``munk_removed``), the linear
+damping decays with speed, hull lift and drag (``hull_lift_drag``) and
+cross-flow drag (``cross_flow``) add to tau:
+
+    M nu_dot = tau + tau_d + tau_hull(nu_r) + tau_cf(nu_r) - C_RB(nu) nu
+               - [C_A(nu_r) - C_A,zeroed(nu_r)] nu_r - D(nu_r) nu_r - g(eta) + M_A nu_c_dot
+
 The fast per-step evaluator in ``kernel.py`` is generated from the same
 equations; tests check it against this module. Functions broadcast over
 leading batch axes.
@@ -20,9 +28,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import VehicleParams
+from .params import MUNK_ZEROED, VehicleParams
 
-__all__ = ["J1", "J2", "J", "coriolis_times", "restoring", "damping_times", "nu_dot", "eta_dot", "state_dot"]
+__all__ = ["J1", "J2", "J", "coriolis_times", "restoring", "damping_times", "nu_dot", "eta_dot", "state_dot",
+           "munk_removed", "hull_lift_drag", "cross_flow", "MUNK_ENTRY"]
+
+# C_A = [[0, -S(p1)], [-S(p1), -S(p2)]] (Fossen 2021, (3.63)), p1 = (M_A nu_r)[:3]: entry (i, j) of an
+# off-diagonal block is sign * p1[k]
+_NEG_S = {(0, 1): (1, 2), (0, 2): (-1, 1), (1, 0): (-1, 2), (1, 2): (1, 0), (2, 0): (1, 1), (2, 1): (-1, 0)}  # -S(p)[a][b]
+MUNK_ENTRY = {(i, j): _NEG_S[(i % 3, j % 3)] for i in range(6) for j in range(6)
+              if (i < 3) != (j < 3) and (i % 3, j % 3) in _NEG_S}
 
 
 def J1(eta2: np.ndarray) -> np.ndarray:
@@ -64,8 +79,13 @@ def coriolis_times(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
 
 
 def damping_times(params: VehicleParams, nu_r: np.ndarray) -> np.ndarray:
-    """D(nu_r) nu_r = D_l nu_r + d |nu_r| nu_r (3.30)-(3.37)."""
-    return nu_r @ params.D_l.T + params.d_quad * np.abs(nu_r) * nu_r
+    """D(nu_r) nu_r = D_l nu_r + d |nu_r| nu_r (3.30)-(3.37); row i of D_l nu_r scaled by
+    exp(-c_i U_r) when the preset has linear_damping_decay c."""
+    lin = nu_r @ params.D_l.T
+    if np.any(params.damping_decay):
+        U = np.sqrt((nu_r[..., :3] ** 2).sum(-1))[..., None]
+        lin = lin * np.exp(-params.damping_decay * U)
+    return lin + params.d_quad * np.abs(nu_r) * nu_r
 
 
 def restoring(params: VehicleParams, eta: np.ndarray) -> np.ndarray:
@@ -78,6 +98,56 @@ def restoring(params: VehicleParams, eta: np.ndarray) -> np.ndarray:
                      -yg * ct * cf + zg * ct * sf, zg * st + xg * ct * cf, -xg * ct * sf - yg * st], -1)
 
 
+def munk_removed(params: VehicleParams, nu_r: np.ndarray) -> np.ndarray:
+    """The part of C_A(nu_r) nu_r that the preset's Munk option zeroes (entries MUNK_ZEROED[munk])."""
+    out = np.zeros(np.shape(nu_r))
+    p1 = (nu_r @ params.M_A.T)[..., :3]
+    for i, j in MUNK_ZEROED[params.munk]:
+        sign, k = MUNK_ENTRY[(i, j)]
+        out[..., i] += sign * p1[..., k] * nu_r[..., j]
+    return out
+
+
+def hull_lift_drag(params: VehicleParams, nu_r: np.ndarray) -> np.ndarray:
+    """Hull lift and drag as a low-aspect-ratio wing (params.py docstring); zero without the table."""
+    out = np.zeros(np.shape(nu_r))
+    h = params.hull
+    if h is None:
+        return out
+    u, v, w = nu_r[..., 0], nu_r[..., 1], nu_r[..., 2]
+    alpha = np.arctan2(w, u)
+    qS = 0.5 * params.rho * (u * u + v * v + w * w) * h.area
+    CL = h.cl_alpha * alpha
+    CD = h.cd0 + CL * CL / (np.pi * h.oswald * h.aspect_ratio)
+    drag, lift = qS * CD, qS * CL
+    out[..., 0] = -np.cos(alpha) * drag + np.sin(alpha) * lift
+    out[..., 2] = -np.sin(alpha) * drag - np.cos(alpha) * lift
+    return out
+
+
+def cross_flow(params: VehicleParams, nu_r: np.ndarray) -> np.ndarray:
+    """Cross-flow drag by strip theory (params.py docstring); zero without the table."""
+    out = np.zeros(np.shape(nu_r))
+    cf = params.cross_flow
+    if cf is None:
+        return out
+    x = cf.stations
+    dx = cf.length / cf.strips
+    if "horizontal" in cf.planes:
+        s = nu_r[..., 1:2] + x * nu_r[..., 5:6]  # sway velocity of each strip
+        a = np.abs(s) * s
+        c = -0.5 * params.rho * cf.draft * cf.cd_2d * dx
+        out[..., 1] = c * a.sum(-1)
+        out[..., 5] = c * (x * a).sum(-1)
+    if "vertical" in cf.planes:
+        s = nu_r[..., 2:3] - x * nu_r[..., 4:5]  # heave velocity of each strip
+        a = np.abs(s) * s
+        c = -0.5 * params.rho * cf.beam * cf.cd_2d * dx
+        out[..., 2] = c * a.sum(-1)
+        out[..., 4] = -c * (x * a).sum(-1)
+    return out
+
+
 def nu_dot(params: VehicleParams, eta, nu, tau, current_ned=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Body acceleration from (3.49) with relative-velocity hydrodynamics."""
     eta, nu, tau = (np.asarray(a, float) for a in (eta, nu, tau))
@@ -87,6 +157,10 @@ def nu_dot(params: VehicleParams, eta, nu, tau, current_ned=(0.0, 0.0, 0.0)) -> 
     nu_c_dot = np.concatenate([-np.cross(nu[..., 3:], vc_b), np.zeros_like(vc_b)], -1)
     f = (tau - coriolis_times(params.M_RB, nu) - coriolis_times(params.M_A, nu_r) - damping_times(params, nu_r)
          - restoring(params, eta) + nu_c_dot @ params.M_A.T)
+    if params.munk != "full":
+        f = f + munk_removed(params, nu_r)
+    if params.hull is not None or params.cross_flow is not None:
+        f = f + hull_lift_drag(params, nu_r) + cross_flow(params, nu_r)
     return np.linalg.solve(params.M, f[..., None])[..., 0]
 
 

@@ -6,6 +6,27 @@ B = rho g volume with CG r_g and CB r_b for the restoring forces (3.38)-(3.41).
 Coefficients are stored as SNAME hydrodynamic derivatives (X_udot, X_u, X_u|u|
 ... all <= 0), as the dissertation writes them; the matrices are their negatives.
 A preset file is TOML; every value carries its unit and source.
+
+Optional hydrodynamic terms of the general model (Fossen 2021, ch. 8), each
+off unless the preset has its table:
+
+* ``hydrodynamics.munk``: "full" (default) keeps the whole added-mass Coriolis
+  C_A(nu_r) nu_r; "zero_pitch" zeroes its entries CA[4][0], CA[0][4], CA[4][2],
+  CA[2][4] (the pitch Munk moment and its counterparts), "zero_pitch_yaw" also
+  CA[5][0], CA[0][5], CA[5][1], CA[1][5] (yaw), as Fossen's remus100 does: the
+  Munk moment destabilises a model that lacks quadratic rotational damping.
+* ``hydrodynamics.linear_damping_decay`` (s/m): D_l,ii scaled by exp(-c_i U_r),
+  U_r = |(u_r, v_r, w_r)| (Fossen's low-speed linear damping).
+* ``[hydrodynamics.hull_lift_drag]``: the hull as a low-aspect-ratio wing of
+  span b and area S (Beard & McLain 2012; Fossen 2021 eq. 8.?): alpha =
+  atan2(w_r, u_r), CL = CL_alpha alpha, CL_alpha = pi AR / (1 + sqrt(1 + (AR/2)^2)),
+  AR = b^2 / S, CD = CD_0 + CL^2 / (pi e AR); lift and drag at 1/2 rho U_r^2 S
+  rotated from flow to body axes (X, Z).
+* ``[hydrodynamics.cross_flow]``: cross-flow drag by strip theory with the 2-D
+  Hoerner coefficient: Y = -1/2 rho T Cd_2D sum_i |v_r + x_i r|(v_r + x_i r) dx,
+  N = -1/2 rho T Cd_2D sum_i x_i |.|(.) dx over strips+1 stations x_i = -L/2 + i dx,
+  dx = L / strips (Fossen's sum); the vertical plane (Z, M with w_r - x_i q and
+  width B) when planes include "vertical".
 """
 
 from __future__ import annotations
@@ -16,7 +37,27 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ParameterError", "Actuator", "VehicleParams", "load_preset", "preset_names", "skew"]
+__all__ = ["ParameterError", "Actuator", "HullLiftDrag", "CrossFlow", "VehicleParams", "load_preset", "preset_names",
+           "skew", "hoerner", "MUNK_ZEROED"]
+
+# (row, col) entries of C_A(nu_r) that each Munk option sets to zero
+MUNK_ZEROED = {
+    "full": (),
+    "zero_pitch": ((4, 0), (0, 4), (4, 2), (2, 4)),
+    "zero_pitch_yaw": ((4, 0), (0, 4), (4, 2), (2, 4), (5, 0), (0, 5), (5, 1), (1, 5)),
+}
+
+_HOERNER = (  # B / 2T -> 2-D cross-flow drag coefficient, digitised from Hoerner (1965) as in Fossen (2021)
+    (0.0109, 0.1766, 0.3530, 0.4519, 0.4728, 0.4929, 0.4933, 0.5585, 0.6464, 0.8336,
+     0.9880, 1.3081, 1.6392, 1.8600, 2.3129, 2.6000, 3.0088, 3.4508, 3.7379, 4.0031),
+    (1.9661, 1.9657, 1.8976, 1.7872, 1.5837, 1.2786, 1.2108, 1.0836, 0.9986, 0.8796,
+     0.8284, 0.7599, 0.6914, 0.6571, 0.6307, 0.5962, 0.5868, 0.5859, 0.5599, 0.5593),
+)
+
+
+def hoerner(beam: float, draft: float) -> float:
+    """Hoerner's 2-D cross-flow drag coefficient for a section of beam B and draft T."""
+    return float(np.interp(beam / (2.0 * draft), *_HOERNER))
 
 _LIN = ["kg", "kg", "kg", "kg m^2", "kg m^2", "kg m^2"]
 
@@ -44,6 +85,46 @@ class Actuator:
     min: float
     max: float
     source: str = ""
+    time_constant: float = 0.0  # s; 0: the command acts at once (no dynamics)
+    rate_limit: float = np.inf  # unit/s
+
+    kind = "column"
+
+
+@dataclass(frozen=True)
+class HullLiftDrag:
+    """Hull lift and drag as a low-aspect-ratio wing (module docstring)."""
+
+    span: float  # b (m)
+    area: float  # S (m^2)
+    cd0: float  # parasitic drag coefficient CD_0 (-)
+    oswald: float  # Oswald efficiency e (-)
+
+    @property
+    def aspect_ratio(self) -> float:
+        return self.span ** 2 / self.area
+
+    @property
+    def cl_alpha(self) -> float:
+        ar = self.aspect_ratio
+        return float(np.pi * ar / (1.0 + np.sqrt(1.0 + (ar / 2.0) ** 2)))
+
+
+@dataclass(frozen=True)
+class CrossFlow:
+    """Cross-flow drag by strip theory (module docstring)."""
+
+    length: float  # m
+    beam: float  # B (m): width of the section, used in the vertical plane
+    draft: float  # T (m): height of the section, used in the horizontal plane
+    cd_2d: float  # Hoerner 2-D coefficient (-)
+    strips: int = 20
+    planes: tuple[str, ...] = ("horizontal",)
+
+    @property
+    def stations(self) -> np.ndarray:
+        dx = self.length / self.strips
+        return -self.length / 2 + dx * np.arange(self.strips + 1)
 
 
 @dataclass(frozen=True)
@@ -62,8 +143,13 @@ class VehicleParams:
     added_mass: np.ndarray  # (6, 6) SNAME derivatives, <= 0 on the diagonal
     linear_damping: np.ndarray  # (6, 6) SNAME derivatives X_u ... N_r
     quadratic_damping: np.ndarray  # (6,) X_u|u| ... N_r|r|
-    actuators: dict[str, tuple[Actuator, ...]] = field(default_factory=dict)
+    actuators: dict[str, tuple] = field(default_factory=dict)  # Actuator or actuators.* models
     description: str = ""
+    munk: str = "full"  # see MUNK_ZEROED
+    damping_decay: np.ndarray = field(default_factory=lambda: np.zeros(6))  # s/m
+    hull: HullLiftDrag | None = None
+    cross_flow: CrossFlow | None = None
+    nominal_speed: float = 1.5  # m/s: speed at which allocation linearises fins when none is given
 
     # -- derived matrices --------------------------------------------------
     @property
@@ -218,14 +304,56 @@ def _parse(data: dict, where: str) -> VehicleParams:
     if np.any(quad > 0):
         i = int(np.flatnonzero(quad > 0)[0])
         raise ParameterError(where, "hydrodynamics.quadratic_damping", f"[{i}] = {quad[i]} > 0: SNAME derivatives are <= 0 ((3.35))")
+    hyd = data.get("hydrodynamics", {})
+    munk = "full"
+    if "munk" in hyd:
+        e = _entry(data, "hydrodynamics", "munk", where)
+        if e["value"] not in MUNK_ZEROED:
+            raise ParameterError(where, "hydrodynamics.munk", f"{e['value']!r}: one of {sorted(MUNK_ZEROED)}")
+        munk = e["value"]
+    decay = np.zeros(6)
+    if "linear_damping_decay" in hyd:
+        decay = _value(data, "hydrodynamics", "linear_damping_decay", where, "s/m", [(6,)])
+        if np.any(decay < 0):
+            raise ParameterError(where, "hydrodynamics.linear_damping_decay", "must be >= 0")
+    hull = cross = None
+    if "hull_lift_drag" in hyd:
+        sub = {"t": hyd["hull_lift_drag"]}
+        f = lambda k, u: float(_value(sub, "t", k, f"{where}: hydrodynamics.hull_lift_drag", u, [()]))  # noqa: E731
+        hull = HullLiftDrag(f("span", "m"), f("area", "m^2"), f("CD_0", "-"), f("oswald", "-"))
+        if not (hull.span > 0 and hull.area > 0 and hull.cd0 >= 0 and 0 < hull.oswald <= 1):
+            raise ParameterError(where, "hydrodynamics.hull_lift_drag", "needs span, area > 0, CD_0 >= 0, 0 < oswald <= 1")
+    if "cross_flow" in hyd:
+        cf = hyd["cross_flow"]
+        sub = {"t": cf}
+        f = lambda k, u: float(_value(sub, "t", k, f"{where}: hydrodynamics.cross_flow", u, [()]))  # noqa: E731
+        planes = tuple(cf.get("planes", ["horizontal"]))
+        strips = cf.get("strips", 20)
+        if not (isinstance(strips, int) and strips >= 1) or not planes or not set(planes) <= {"horizontal", "vertical"}:
+            raise ParameterError(where, "hydrodynamics.cross_flow", "strips must be an integer >= 1 and planes a "
+                                 "non-empty subset of ['horizontal', 'vertical']")
+        cross = CrossFlow(f("length", "m"), f("beam", "m"), f("draft", "m"), f("Cd_2D", "-"), strips, planes)
+        if not (cross.length > 0 and cross.beam > 0 and cross.draft > 0 and cross.cd_2d >= 0):
+            raise ParameterError(where, "hydrodynamics.cross_flow", "length, beam, draft must be > 0 and Cd_2D >= 0")
+    nominal = 1.5
+    if "nominal_speed" in veh:
+        nominal = float(veh["nominal_speed"])
+        if not nominal > 0:
+            raise ParameterError(where, "vehicle.nominal_speed", "must be > 0 (m/s)")
+    from .actuators import parse_actuator
+
     actuators = {}
     for set_name, items in (data.get("actuators") or {}).items():
         acts = []
         for k, a in enumerate(items):
             nm = f"actuators.{set_name}[{k}]"
+            if isinstance(a, dict) and a.get("type", "column") != "column":
+                acts.append(parse_actuator(a, where, nm, rho))
+                continue
             try:
                 col = tuple(float(c) for c in a["column"])
-                act = Actuator(str(a["name"]), col, str(a["unit"]), float(a["min"]), float(a["max"]), str(a.get("source", "")))
+                act = Actuator(str(a["name"]), col, str(a["unit"]), float(a["min"]), float(a["max"]), str(a.get("source", "")),
+                               float(a.get("time_constant", 0.0)), float(a.get("rate_limit", np.inf)))
             except (KeyError, TypeError, ValueError) as e:
                 raise ParameterError(where, nm, f"needs name, column (6), unit, min, max: {e}") from None
             if len(col) != 6 or not all(np.isfinite(col)) or not any(col):
@@ -235,7 +363,8 @@ def _parse(data: dict, where: str) -> VehicleParams:
             acts.append(act)
         actuators[set_name] = tuple(acts)
     params = VehicleParams(str(veh["name"]), veh["provenance"], rho, g, length, radius, mass, inertia, r_g, r_b,
-                           volume, added, lin, quad, actuators, str(veh.get("description", "")))
+                           volume, added, lin, quad, actuators, str(veh.get("description", "")),
+                           munk, decay, hull, cross, nominal)
     try:
         np.linalg.cholesky(params.M)
     except np.linalg.LinAlgError:

@@ -7,6 +7,13 @@ kinematics (3.3) is singular at theta = +-90 deg (the dissertation assumes
 |theta| < 90 deg, (5.152)); a step that reaches |theta| > theta_limit (85 deg
 by default) raises SimulationError instead of producing garbage.
 Deterministic: the same inputs give the same outputs bit for bit.
+
+With ``actuators="<set>"`` the simulator also carries the actuator states of
+that preset set (vehicle_sim.actuators): ``step_commands(command, dt)`` holds
+the commands (rpm, rad, normalised setpoints) over the step, and the actuator
+lags are integrated with the body by the same scheme; the actuators' forces are
+computed from their states and the relative velocity at every stage. ``step(tau)``
+then adds tau to the actuator forces, the last commands held.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import numpy as np
 
 from .environment import Disturbance
 from .integrators import INTEGRATORS
+from .actuators import ActuatorSet
 from .kernel import make_rhs
 from .params import VehicleParams
 
@@ -40,8 +48,9 @@ def _integrator(name: str):
 class Simulator:
     def __init__(self, params: VehicleParams, integrator: str = "rk4", disturbance: Disturbance | None = None,
                  current_ned=(0.0, 0.0, 0.0), eta0=None, nu0=None, t0: float = 0.0,
-                 theta_limit: float = math.radians(85.0)):
+                 theta_limit: float = math.radians(85.0), actuators: str | None = None, actuator0=None):
         self.params = params
+        self.actuators = None if actuators is None else ActuatorSet.from_params(params, actuators)
         self.integrator = integrator
         self._step = _integrator(integrator)
         self.disturbance = disturbance
@@ -50,16 +59,35 @@ class Simulator:
             raise ValueError(f"current must be 3 finite numbers (NED m/s), got {current_ned!r}")
         self._with_current = any(self.current_ned)
         self._rhs = make_rhs(params, self._with_current)
+        if self.actuators is not None:
+            self._act = self.actuators.make_force_fn()
         self.theta_limit = theta_limit
-        self.reset(eta0, nu0, t0)
+        self.reset(eta0, nu0, t0, actuator0)
 
-    def reset(self, eta0=None, nu0=None, t0: float = 0.0) -> None:
+    def reset(self, eta0=None, nu0=None, t0: float = 0.0, actuator0=None) -> None:
+        """actuator0: initial actuator states (settled: the commands equal them); zeros by default."""
         eta = np.zeros(6) if eta0 is None else np.asarray(eta0, float)
         nu = np.zeros(6) if nu0 is None else np.asarray(nu0, float)
         if eta.shape != (6,) or nu.shape != (6,) or not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
             raise ValueError("eta0 and nu0 must be 6 finite numbers each")
         self._x = tuple(eta.tolist() + nu.tolist())
+        if self.actuators is not None:
+            a0 = self._check_command(np.zeros(self.actuators.n) if actuator0 is None else actuator0)
+            self.command = a0
+            self._x += a0
         self.t = float(t0)
+
+    def _check_command(self, command) -> tuple:
+        c = np.asarray(command, float)
+        if c.shape != (self.actuators.n,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"actuator command must be {self.actuators.n} finite numbers "
+                             f"({', '.join(f'{n} [{u}]' for n, u in zip(self.actuators.names, self.actuators.units))}), got {command!r}")
+        return tuple(self.actuators.clip(c).tolist())
+
+    @property
+    def actuator_state(self) -> np.ndarray:
+        """Actual actuator states (after their dynamics), in the set's units; empty without actuators."""
+        return np.array(self._x[12:])
 
     @property
     def eta(self) -> np.ndarray:
@@ -67,18 +95,73 @@ class Simulator:
 
     @property
     def nu(self) -> np.ndarray:
-        return np.array(self._x[6:])
+        return np.array(self._x[6:12])
 
     @property
     def state(self) -> np.ndarray:
-        return np.array(self._x)
+        return np.array(self._x[:12])
 
     def _deriv(self, tau: tuple) -> Callable:
         rhs, dist, cur = self._rhs, self.disturbance, self.current_ned if self._with_current else ()
+        if self.actuators is not None:
+            return self._deriv_actuated(tau)
         if dist is None:
             args = tau + cur
             return lambda t, x: rhs(*x, *args)
         return lambda t, x: rhs(*x, *[a + b for a, b in zip(tau, dist(t))], *cur)
+
+    def _deriv_actuated(self, tau: tuple) -> Callable:
+        rhs, act, dist = self._rhs, self._act, self.disturbance
+        cur = self.current_ned if self._with_current else ()
+        A = self.actuators
+        # first-order lags (c - x) / T, rate-limited; actuators without dynamics follow the command (x_dot = 0)
+        lags = []
+        for k in range(A.n):
+            T, rate = float(A.tc[k]), float(A.rate[k])
+            lags.append((self.command[k], 1.0 / T if T > 0 else 0.0, rate))
+        has_rate = any(math.isfinite(r) for _, _, r in lags)
+        cvn, cve, cvd = self.current_ned
+
+        def f(t, x):
+            s = x[12:]
+            if cur:  # relative velocity: nu - J1^T v_c
+                cf, sf, ct, st = math.cos(x[3]), math.sin(x[3]), math.cos(x[4]), math.sin(x[4])
+                cp, sp = math.cos(x[5]), math.sin(x[5])
+                ur = x[6] - (cp * ct * cvn + sp * ct * cve - st * cvd)
+                vr = x[7] - ((sf * st * cp - sp * cf) * cvn + (cp * cf + sf * st * sp) * cve + sf * ct * cvd)
+                wr = x[8] - ((sp * sf + st * cp * cf) * cvn + (st * sp * cf - cp * sf) * cve + cf * ct * cvd)
+                F = act(ur, vr, wr, *s)
+            else:
+                F = act(x[6], x[7], x[8], *s)
+            if dist is None:
+                force = [a + b for a, b in zip(tau, F)]
+            else:
+                force = [a + b + c for a, b, c in zip(tau, F, dist(t))]
+            if has_rate:
+                sd = tuple(min(max((c - xs) * it, -rt), rt) for (c, it, rt), xs in zip(lags, s))
+            else:
+                sd = tuple((c - xs) * it for (c, it, _), xs in zip(lags, s))
+            return rhs(*x[:12], *force, *cur) + sd
+        return f
+
+    def step_commands(self, command, dt: float, tau=(0.0,) * 6) -> np.ndarray:
+        """Advance by dt with the actuator commands (and an extra tau) held; returns the new 12-state."""
+        if self.actuators is None:
+            raise ValueError("this simulator has no actuator models: Simulator(..., actuators='<set>')")
+        self.command = self._check_command(command)
+        self._x = self._x[:12] + tuple(c if T == 0 else xs for c, T, xs in zip(self.command, self.actuators.tc, self._x[12:]))
+        return self.step(tau, dt)
+
+    def run_commands(self, command, dt: float, n: int, tau=(0.0,) * 6) -> np.ndarray:
+        """n steps with constant commands; returns the (n+1, 12 + n_actuators) trajectory."""
+        if self.actuators is None:
+            raise ValueError("this simulator has no actuator models: Simulator(..., actuators='<set>')")
+        self.command = self._check_command(command)
+        self._x = self._x[:12] + tuple(c if T == 0 else xs for c, T, xs in zip(self.command, self.actuators.tc, self._x[12:]))
+        tau = tuple(float(v) for v in tau)
+        out = [self._x]
+        self._advance(self._deriv(tau), dt, n, out)
+        return np.array(out)
 
     def step(self, tau, dt: float) -> np.ndarray:
         """Advance by dt with tau held; returns the new 12-state."""
@@ -134,6 +217,59 @@ class BatchSimulator:
         x = np.zeros((12, self.n)) if x0 is None else np.broadcast_to(np.asarray(x0, float).reshape(12, -1), (12, self.n))
         self.x = np.array(x, float)
         self.t = float(t0)
+
+    def _deriv_actuated(self, tau: tuple) -> Callable:
+        rhs, act, dist = self._rhs, self._act, self.disturbance
+        cur = self.current_ned if self._with_current else ()
+        A = self.actuators
+        # first-order lags (c - x) / T, rate-limited; actuators without dynamics follow the command (x_dot = 0)
+        lags = []
+        for k in range(A.n):
+            T, rate = float(A.tc[k]), float(A.rate[k])
+            lags.append((self.command[k], 1.0 / T if T > 0 else 0.0, rate))
+        has_rate = any(math.isfinite(r) for _, _, r in lags)
+        cvn, cve, cvd = self.current_ned
+
+        def f(t, x):
+            s = x[12:]
+            if cur:  # relative velocity: nu - J1^T v_c
+                cf, sf, ct, st = math.cos(x[3]), math.sin(x[3]), math.cos(x[4]), math.sin(x[4])
+                cp, sp = math.cos(x[5]), math.sin(x[5])
+                ur = x[6] - (cp * ct * cvn + sp * ct * cve - st * cvd)
+                vr = x[7] - ((sf * st * cp - sp * cf) * cvn + (cp * cf + sf * st * sp) * cve + sf * ct * cvd)
+                wr = x[8] - ((sp * sf + st * cp * cf) * cvn + (st * sp * cf - cp * sf) * cve + cf * ct * cvd)
+                F = act(ur, vr, wr, *s)
+            else:
+                F = act(x[6], x[7], x[8], *s)
+            if dist is None:
+                force = [a + b for a, b in zip(tau, F)]
+            else:
+                force = [a + b + c for a, b, c in zip(tau, F, dist(t))]
+            if has_rate:
+                sd = tuple(min(max((c - xs) * it, -rt), rt) for (c, it, rt), xs in zip(lags, s))
+            else:
+                sd = tuple((c - xs) * it for (c, it, _), xs in zip(lags, s))
+            return rhs(*x[:12], *force, *cur) + sd
+        return f
+
+    def step_commands(self, command, dt: float, tau=(0.0,) * 6) -> np.ndarray:
+        """Advance by dt with the actuator commands (and an extra tau) held; returns the new 12-state."""
+        if self.actuators is None:
+            raise ValueError("this simulator has no actuator models: Simulator(..., actuators='<set>')")
+        self.command = self._check_command(command)
+        self._x = self._x[:12] + tuple(c if T == 0 else xs for c, T, xs in zip(self.command, self.actuators.tc, self._x[12:]))
+        return self.step(tau, dt)
+
+    def run_commands(self, command, dt: float, n: int, tau=(0.0,) * 6) -> np.ndarray:
+        """n steps with constant commands; returns the (n+1, 12 + n_actuators) trajectory."""
+        if self.actuators is None:
+            raise ValueError("this simulator has no actuator models: Simulator(..., actuators='<set>')")
+        self.command = self._check_command(command)
+        self._x = self._x[:12] + tuple(c if T == 0 else xs for c, T, xs in zip(self.command, self.actuators.tc, self._x[12:]))
+        tau = tuple(float(v) for v in tau)
+        out = [self._x]
+        self._advance(self._deriv(tau), dt, n, out)
+        return np.array(out)
 
     def step(self, tau, dt: float) -> np.ndarray:
         tau = np.broadcast_to(np.asarray(tau, float).reshape(6, -1), (6, self.n))
