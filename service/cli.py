@@ -276,6 +276,40 @@ def cmd_serve(args, sitl: bool = False) -> int:
     return 0
 
 
+def _nu0(text: str):
+    try:
+        v = [float(c) for c in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"nu0 must be u,v,w,p,q,r (6 numbers), got {text!r}") from None
+    if len(v) != 6 or not all(np.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"nu0 must be 6 finite numbers u,v,w,p,q,r, got {text!r}")
+    return v
+
+
+def cmd_vehicle_sim(args) -> int:
+    """Open-loop replay of an actuator/tau time series, or a standard manoeuvre (vehicle_sim.replay)."""
+    from ..vehicle_sim import ParameterError
+    from ..vehicle_sim.replay import ReplayError, manoeuvre, replay
+
+    try:
+        if args.replay:
+            if not args.out:
+                print("auvmission vehicle-sim: --replay needs --out TRAJ.csv", file=sys.stderr)
+                return 2
+            res = replay(args.replay, args.preset, args.out, nu0=args.nu0, dt=args.dt)
+            print(f"{args.out}: {len(res.data)} rows, t = {res.data[0, 0]:g} .. {res.data[-1, 0]:g} s, "
+                  f"columns {','.join(res.columns)}")
+            return 0
+        fig = manoeuvre(args.manoeuvre, args.preset, **({"dt": args.dt} if args.dt else {}))
+    except (ReplayError, ParameterError) as e:
+        print(f"auvmission vehicle-sim: {e}", file=sys.stderr)
+        return 2
+    fig.pop("trajectory")
+    for k, v in fig.items():
+        print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="auvmission",
@@ -344,6 +378,21 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="plan the chapter-7 spiral (Table 7.1) and write CSV and figure")
     d.add_argument("--out-dir", default="runs/demo", help="output directory (default runs/demo)")
     d.set_defaults(func=cmd_demo)
+
+    vs = sub.add_parser("vehicle-sim", help="open-loop vehicle model: replay actuator or tau inputs, or a manoeuvre",
+                        description="Replay INPUTS.csv (columns t,delta_r,delta_s,n_rpm in rad, rad, rpm, or "
+                        "t,tau_X,...,tau_N; each row held until the next, actuators settled at the first row) "
+                        "from the origin with velocity --nu0 and write t,x,y,z,phi,theta,psi,u,v,w,p,q,r and the "
+                        "actuator states; or run a standard manoeuvre and print its figures.")
+    g = vs.add_mutually_exclusive_group(required=True)
+    g.add_argument("--replay", metavar="INPUTS.csv", help="commanded time series to replay")
+    g.add_argument("--manoeuvre", choices=["turning-circle", "zig-zag", "stern-step"], help="standard manoeuvre")
+    vs.add_argument("--preset", default="torpedo-2.3m", help="vehicle preset name or TOML path (default torpedo-2.3m)")
+    vs.add_argument("--out", metavar="TRAJ.csv", help="trajectory output (with --replay)")
+    vs.add_argument("--nu0", type=_nu0, help="initial body velocity u,v,w,p,q,r (write --nu0=-1,0,... for a "
+                    "leading minus; default rest)")
+    vs.add_argument("--dt", type=_positive, help="RK4 step in s (default 0.01 replay, 0.02 manoeuvres)")
+    vs.set_defaults(func=cmd_vehicle_sim)
     return ap
 
 

@@ -14,12 +14,14 @@ the actual actuator states (named by their input column).
 
 Manoeuvres (``manoeuvre(name, preset)``), from a straight run at steady speed:
 
-* ``turning-circle``: rudder 2/3 of its limit to starboard; advance and transfer
+* ``turning-circle``: rudder 2/3 of its limit to starboard (10 deg on REMUS; 1/10
+  of the yaw-moment limit for a column preset, whose limits are generous); advance and transfer
   at 90 deg heading change, tactical diameter (transfer at 180 deg), steady
   turning diameter, speed loss and yaw rate.
-* ``zig-zag``: 10/10 (rudder +-10 deg or 2/3 of the limit, switched at +-10 deg
+* ``zig-zag``: 10/10 (rudder +-10 deg, or 1/10 of the limit, switched at +-10 deg
   heading); first and second overshoot angles, initial turning time, period.
-* ``stern-step``: stern planes (or pitch moment) 2/3 of the limit for 30 s;
+* ``stern-step``: stern planes 1/3 of the limit (5 deg on REMUS, Fossen's step;
+  1/100 of the pitch-moment limit for a column preset) for 30 s;
   steady pitch, peak pitch and depth change.
 
 For a preset without fin and propeller models the rudder, stern planes and
@@ -36,7 +38,7 @@ import numpy as np
 
 from .actuators import ActuatorSet
 from .params import VehicleParams, load_preset
-from .simulator import Simulator
+from .simulator import SimulationError, Simulator
 
 __all__ = ["ReplayError", "ReplayResult", "replay", "read_inputs", "manoeuvre", "MANOEUVRES", "STATE_COLUMNS"]
 
@@ -267,6 +269,13 @@ def _settle(pl: _Plant, seconds: float = 60.0) -> None:
 
 def manoeuvre(name: str, preset, dt: float = 0.02) -> dict:
     """Run a named manoeuvre; returns its figures (and the trajectory under 'trajectory')."""
+    try:
+        return _manoeuvre(name, preset, dt)
+    except SimulationError as e:
+        raise ReplayError(f"manoeuvre {name}: {e}") from None
+
+
+def _manoeuvre(name: str, preset, dt: float) -> dict:
     if name not in MANOEUVRES:
         raise ReplayError(f"unknown manoeuvre {name!r}; choose one of {', '.join(MANOEUVRES)}")
     params = preset if isinstance(preset, VehicleParams) else load_preset(preset)
@@ -277,7 +286,7 @@ def manoeuvre(name: str, preset, dt: float = 0.02) -> dict:
     traj = [sim.state]
     fig: dict = {"manoeuvre": name, "preset": params.name, "approach_speed_m_s": U0}
     if name == "turning-circle":
-        rud = 2.0 / 3.0 * pl.rudder_max
+        rud = (2.0 / 3.0 if pl.models else 0.1) * pl.rudder_max
         fig["rudder"] = rud
         psi_acc, last = 0.0, 0.0
         at90 = at180 = None
@@ -306,12 +315,12 @@ def manoeuvre(name: str, preset, dt: float = 0.02) -> dict:
         fig["steady_speed_m_s"] = float(np.linalg.norm(steady[-1, 6:9]))
         fig["steady_yaw_rate_deg_s"] = float(math.degrees(steady[-1, 11]))
     elif name == "zig-zag":
-        rud = min(math.radians(10.0), 2.0 / 3.0 * pl.rudder_max) if pl.models else 2.0 / 3.0 * pl.rudder_max
+        rud = min(math.radians(10.0), 2.0 / 3.0 * pl.rudder_max) if pl.models else 0.1 * pl.rudder_max
         sw = math.radians(10.0)
         fig["rudder"], fig["switch_heading_deg"] = rud, 10.0
         sign, psi_acc, last = 1.0, 0.0, 0.0
         switches, extremes, ext = [], [], 0.0
-        while len(extremes) < 3 and sim.t < 600:
+        while len(extremes) < 3 and sim.t < 600 and abs(psi_acc) < 4 * math.pi:
             pl.step(sign * rud, 0.0)
             st = sim.state
             psi_acc += math.remainder(st[5] - last, 2 * math.pi)
@@ -324,15 +333,16 @@ def manoeuvre(name: str, preset, dt: float = 0.02) -> dict:
                 sign, ext = -sign, psi_acc
             if switches:
                 ext = max(ext, psi_acc) if sign < 0 else min(ext, psi_acc)
+        fig["initial_turning_time_s"] = switches[0] if switches else None
+        for k, key in enumerate(("first_overshoot_deg", "second_overshoot_deg")):
+            fig[key] = abs(math.degrees(extremes[k])) - 10.0 if len(extremes) > k else None
         if len(extremes) < 2:
-            raise ReplayError(f"preset {params.name}: the zig-zag did not reach two overshoots within 600 s")
-        fig["initial_turning_time_s"] = switches[0]
-        fig["first_overshoot_deg"] = abs(math.degrees(extremes[0])) - 10.0
-        fig["second_overshoot_deg"] = abs(math.degrees(extremes[1])) - 10.0
+            fig["note"] = ("the heading did not come back within two turns: the preset is directionally unstable at this "
+                           "rudder (e.g. the full Munk moment without hull lift)")
         if len(switches) >= 3:
             fig["period_s"] = switches[2] - switches[0]
     else:
-        plane = 2.0 / 3.0 * pl.plane_max
+        plane = (1.0 / 3.0 if pl.models else 0.01) * pl.plane_max
         fig["stern_planes"] = plane
         for _ in range(int(30.0 / dt)):
             pl.step(0.0, plane)
