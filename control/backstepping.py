@@ -25,6 +25,13 @@ diagnostics. Guards: a state on a singular set (d_e -> 0, a_e -> 0, a_1 <= 0,
 rate damping only, sigma frozen) and names the reason; near the end of a final
 path u0 is tapered with the remaining distance so sigma_dot stays bounded
 while |p_d'| -> 0 (spec 8.2).
+
+Bounded commands (optional, ``tau_limits=(lo, hi)`` per DOF, e.g. the preset's actuator
+limits): tau is clipped into [lo, hi] inside the step, and the adaptation is frozen in
+the saturated channels (surge: theta_1 and the surge bounds, driven by u~; roll/pitch/yaw:
+the terms driven by that row of v2~), so the estimates do not wind up while the actuator
+cannot deliver what the law asks. ``Diagnostics.saturated`` names the clipped DOFs. With
+``tau_limits=None`` (default) the step is unchanged bit for bit.
 """
 
 from __future__ import annotations
@@ -156,7 +163,7 @@ class Diagnostics:
     """Per-step figures of the controller (None/NaN where not computed)."""
 
     __slots__ = ("d_e", "u_tilde", "eta_gamma", "v2_tilde", "a1_over_de", "ae_over_de", "cos_gamma", "u0", "u_d",
-                 "sigma_dot", "at_end", "arrived", "fault", "invariant_violations", "extras")
+                 "sigma_dot", "at_end", "arrived", "fault", "invariant_violations", "extras", "saturated")
 
     def __init__(self):
         nan = math.nan
@@ -169,6 +176,7 @@ class Diagnostics:
         self.fault: str | None = None
         self.invariant_violations: list[str] = []
         self.extras: dict | None = None  # internals (T5, X, B, F, G, f1, v2d) when the controller's debug is on
+        self.saturated: tuple = ()  # DOFs (0..5) whose tau was clipped to tau_limits in this step
 
 
 _BLOCK_IDX = np.array([1, 2, 0, 2, 0, 1, 0, 0, 1, 1, 2, 2, 0])  # which b_jk each block entry uses
@@ -182,8 +190,14 @@ class BacksteppingController:
     disturbance_bound: per-DOF |tau_d| bounds of the disturbance model.
     """
 
-    def __init__(self, gains: UnderactuatedGains, lumped: dict, disturbance_bound=(1.0,) * 6):
+    def __init__(self, gains: UnderactuatedGains, lumped: dict, disturbance_bound=(1.0,) * 6, tau_limits=None):
         self.gains = g = gains
+        self.tau_limits = None
+        if tau_limits is not None:
+            lo, hi = (np.asarray(b, float).reshape(6) for b in tau_limits)
+            if np.any(lo > 0) or np.any(hi < 0):
+                raise ValueError("tau_limits must contain 0 in every DOF")
+            self.tau_limits = (lo, hi)
         self.lumped = dict(lumped)
         self.theta1_true = theta1_of(lumped)
         self.theta3_true = theta3_of(lumped)
@@ -369,10 +383,24 @@ class BacksteppingController:
         if not (math.isfinite(tau_u) and math.isfinite(tau_p) and math.isfinite(tau_q) and math.isfinite(tau_r)):
             return self._fallback(nu, state, diag, "non-finite control output")
         tau = np.array([tau_u, 0.0, 0.0, tau_p, tau_q, tau_r])
+        ua, v2a, frozen1 = ut, v2t, False  # what drives the adaptation
+        if self.tau_limits is not None:
+            tlo, thi = self.tau_limits
+            sat = (tau < tlo) | (tau > thi)
+            if sat.any():
+                tau = np.minimum(np.maximum(tau, tlo), thi)
+                diag.saturated = tuple(int(i) for i in np.flatnonzero(sat))
+                if sat[0]:
+                    ua, frozen1 = 0.0, True
+                if sat[3:].any():
+                    v2a = np.where(sat[3:], 0.0, v2t)
         # --- adaptation (5.189), (5.204), (5.206), Euler over h, then back into E_1
-        new1 = clip_to_ball(th1 + h * g.gamma1 * proj_vector(th1, f1 * ut, self.b1, self.e1), self.b1, self.e1)
-        sdir = np.concatenate([(abs(ut), abs(ut * dv), abs(ut * dw)), v2t @ Fs, (blk * v2t[:, None]).ravel(),
-                               np.abs(v2t[:, None] * Gb).ravel()])
+        if frozen1:
+            new1 = th1  # surge saturated: theta_1 frozen
+        else:
+            new1 = clip_to_ball(th1 + h * g.gamma1 * proj_vector(th1, f1 * ut, self.b1, self.e1), self.b1, self.e1)
+        sdir = np.concatenate([(abs(ua), abs(ua * dv), abs(ua * dw)), v2a @ Fs, (blk * v2a[:, None]).ravel(),
+                               np.abs(v2a[:, None] * Gb).ravel()])
         f = (ths * ths - self._bs2) * self._inv_den  # (5.116), elementwise
         sdir *= 1.0 - f * ((f > 0.0) & (ths * sdir > 0.0))  # (5.130), FIX-6
         news = np.minimum(np.maximum(ths + h * self._gain_s * sdir, -self._rs), self._rs)
