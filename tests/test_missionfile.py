@@ -61,7 +61,8 @@ def test_wpl_with_home_row_relative_and_local_items(tmp_path):
     assert [w.seq for w in wps] == [0, 2, 3]
     assert wps[0].ned == pytest.approx((100.0, 50.0, 5.0), abs=1e-6)
     assert wps[0].acceptance_radius == 2.0
-    assert wps[1].ned == (10.0, 20.0, 7.5) and wps[1].speed == 0.8
+    assert wps[1].ned == (10.0, 20.0, 7.5)
+    assert m.items[1].command == 178 and m.items[1].param2 == 0.8  # the speed change before it
     assert wps[2].ned == pytest.approx((100.0, 50.0, 3.0), abs=1e-6)
     # write and read back: same items
     g = tmp_path / "back.waypoints"
@@ -77,7 +78,7 @@ def test_wpl_with_home_row_relative_and_local_items(tmp_path):
     ([1, 0, 3, 16, 0, 0, 0, 0, "nan", 8.5, -1, 1], 3, "latitude nan"),
     ([1, 0, 3, 16, 0, 0, 0, 0, 47.0, 8.5, 1], 3, "expected 12 fields, got 11"),
     ([1, 0, 3, 16, 0, "x", 0, 0, 47.0, 8.5, -1, 1], 3, "'x' is not a number"),
-    ([1, 0, 3, 21, 0, 0, 0, 0, 47.0, 8.5, -1, 1], 3, "command 21 is not supported"),
+    ([1, 0, 3, 183, 0, 0, 0, 0, 47.0, 8.5, -1, 1], 3, "command 183 is not supported"),
     ([1, 0, 11, 16, 0, 0, 0, 0, 47.0, 8.5, -1, 1], 3, "frame 11 is not supported"),
     ([5, 0, 3, 16, 0, 0, 0, 0, 47.0, 8.5, -1, 1], 3, "sequence number 5, expected 1"),
 ])
@@ -107,9 +108,10 @@ def test_global_items_without_home_are_refused(tmp_path):
 def test_csv(tmp_path):
     f = tmp_path / "m.csv"
     f.write_text("x,y,z\n# comment\n0,0,1\n10,0,2,0.7\n20,5,3\n")
-    wps = read_csv(f).waypoints()
+    m = read_csv(f)
+    wps = m.waypoints()
     assert [w.ned for w in wps] == [(0, 0, 1), (10, 0, 2), (20, 5, 3)]
-    assert wps[1].speed == 0.7
+    assert [(i.command, i.param2) for i in m.items[1:3]] == [(178, 0.7), (16, 0.0)]  # speed change, then way-point
     for text, msg in [("0,0\n", "expected x,y,z"), ("0,0,-1\n", "above the surface"), ("0,a,1\n", "'a'"),
                       ("0,0,inf\n", "not finite"), ("", "no way-points")]:
         f.write_text(text)
@@ -177,3 +179,97 @@ def test_qgc_plan_round_trip_and_errors(tmp_path):
     f.write_text("{not json")
     with pytest.raises(MissionFileError, match="invalid plan file"):
         read_plan(f)
+
+
+def test_wpl_item_numbers_are_the_files_seq_column(tmp_path):
+    f = tmp_path / "bad.waypoints"
+    f.write_text(wpl([[0, 1, 0, 16, 0, 0, 0, 0, HOME.lat, HOME.lon, HOME.alt, 1],
+                      [1, 0, 3, 16, 0, 0, 0, 0, 47.0, 8.5, -1, 1],
+                      [2, 0, 3, 16, 0, 0, 0, 0, 95.1, 8.5, -1, 1]]))
+    with pytest.raises(MissionFileError) as e:
+        read_wpl(f)
+    assert e.value.line == 4 and "item 2: latitude 95.1" in str(e.value) and "item 1:" not in str(e.value)
+
+
+def plan_text(items, home=(47.3977, 8.5456, 488.0)):
+    import json
+
+    return json.dumps({"fileType": "Plan", "version": 1, "groundStation": "test",
+                       "mission": {"version": 2, "plannedHomePosition": list(home), "items": items}}, indent=4)
+
+
+def simple(**kw):
+    it = {"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": True,
+          "params": [0, 0, 0, None, 47.3978, 8.5457, -2.0]}
+    it.update(kw)
+    return {k: v for k, v in it.items() if v is not ...}
+
+
+@pytest.mark.parametrize("bad,msg", [
+    (simple(params=...), "mission item 1: missing field 'params'"),
+    (simple(command=...), "mission item 1: missing field 'command'"),
+    (simple(frame=...), "mission item 1: missing field 'frame'"),
+    (simple(frame="three"), "mission item 1: field 'frame' is 'three', not an integer"),
+    (simple(command=16.5), "mission item 1: field 'command' is 16.5, not an integer"),
+    (simple(params=[0, 0, 0]), "mission item 1: field 'params' has 3 values, expected 7"),
+    (simple(params="0,0,0"), "mission item 1: field 'params' is '0,0,0', not a list of 7 numbers"),
+    (simple(params=[0, 0, 0, 0, "a", 8.5, -2]), r"mission item 1: params\[4\] \(x / latitude\) is 'a', not a number"),
+    (simple(autoContinue="yes"), "mission item 1: field 'autoContinue' is 'yes', not true/false"),
+    ("text", "mission item 1: expected an object"),
+])
+def test_plan_problems_name_the_item_the_field_and_the_line(tmp_path, bad, msg):
+    f = tmp_path / "m.plan"
+    f.write_text(plan_text([simple(), bad]))
+    with pytest.raises(MissionFileError, match=msg) as e:
+        read_mission(f)
+    text = f.read_text().splitlines()
+    assert e.value.line > 1 and text[e.value.line - 1].strip().startswith(("{", '"text"'))  # where item 1 begins
+    assert "KeyError" not in str(e.value) and f"m.plan:{e.value.line}:" in str(e.value)
+
+
+@pytest.mark.parametrize("text,msg,line", [
+    ('{"fileType": "Plan", "version": 1}', "no 'mission' section", 1),
+    ('{"fileType": "Plan",\n "mission": []}', "'mission' is a list, not an object", 2),
+    ('{"fileType": "Plan",\n "mission": {"items": {}}}', "'mission.items' is an object, not a list", 2),
+    ('{"fileType": "Plan",\n "mission": {"items": []},\n\n "x": }', "invalid JSON", 4),
+    ('[1, 2]', "not a QGroundControl plan", 1),
+    ('{"fileType": "Plan", "mission": {"items": [], "plannedHomePosition": [47]}}', "plannedHomePosition", 1),
+])
+def test_plan_structure_errors_are_clear(tmp_path, text, msg, line):
+    f = tmp_path / "m.plan"
+    f.write_text(text)
+    with pytest.raises(MissionFileError, match=msg) as e:
+        read_plan_(f)
+    assert e.value.line == line and "KeyError" not in str(e.value)
+
+
+def read_plan_(f):
+    from auvmission.service.missionfile import read_plan
+
+    return read_plan(f)
+
+
+@pytest.mark.parametrize("name,text,line,prev", [
+    ("dup.csv", "0,0,1\n10,0,1\n\n10,0,1\n", 4, 2),
+    ("dup.waypoints", wpl([[0, 1, 0, 16, 0, 0, 0, 0, HOME.lat, HOME.lon, HOME.alt, 1],
+                          [1, 0, 1, 16, 0, 0, 0, 0, 5.0, 0.0, 1.0, 1],
+                          [2, 0, 2, 178, 1, 0.8, -1, 0, 0, 0, 0, 1],
+                          [3, 0, 1, 16, 0, 0, 0, 0, 5.0, 0.0, 1.0, 1]]), 5, 3),
+])
+def test_duplicate_way_point_names_file_and_line(tmp_path, capsys, name, text, line, prev):
+    f = tmp_path / name
+    f.write_text(text)
+    with pytest.raises(MissionFileError) as e:
+        read_mission(f).waypoints()
+    assert e.value.line == line and f"{name}:{line}:" in str(e.value)
+    assert "duplicates way-point" in str(e.value) and f"line {prev}" in str(e.value)
+    assert main(["plan", str(f)]) == 2
+    assert f"{name}:{line}:" in capsys.readouterr().err
+
+
+def test_duplicate_way_point_in_a_plan_names_its_line(tmp_path):
+    f = tmp_path / "dup.plan"
+    f.write_text(plan_text([simple(), simple()]))
+    with pytest.raises(MissionFileError, match="mission item 1: .*duplicates") as e:
+        read_mission(f).waypoints()
+    assert f.read_text().splitlines()[e.value.line - 1].strip() == "{" and e.value.line > 5

@@ -107,7 +107,7 @@ def test_timeouts_retry_then_cancel_and_keep_the_old_mission():
     (item(0, lon=190.0), mav.MAV_MISSION_INVALID_PARAM6_Y),
     (item(0, alt=3.0), mav.MAV_MISSION_INVALID_PARAM7),
     (item(0, alt=float("nan")), mav.MAV_MISSION_INVALID_PARAM7),
-    (item(0, cmd=mav.MAV_CMD_NAV_LAND), mav.MAV_MISSION_UNSUPPORTED),
+    (item(0, cmd=mav.MAV_CMD_DO_SET_SERVO), mav.MAV_MISSION_UNSUPPORTED),
     (item(0, frame=mav.MAV_FRAME_BODY_NED), mav.MAV_MISSION_UNSUPPORTED_FRAME),
     (item(0, p1=-1.0), mav.MAV_MISSION_INVALID_PARAM1),
     (item(0, p2=float("nan")), mav.MAV_MISSION_INVALID_PARAM2),
