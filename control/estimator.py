@@ -34,6 +34,9 @@ Kinds (``EstimatorConfig.kind``):
                   -w_v: the disturbance estimate removes the steady lag an unmodelled
                   force would otherwise cause);
        rates:     the same with w_r.
+     Both bandwidths are capped at w_dt_max / dt (0.5 / dt): the per-sample update
+     (v, d) <- (v + 2 w dt e, d + w^2 dt e) is the Euler discretisation of the observer,
+     stable only for small w dt (w_r = 20 rad/s at 10 Hz, w dt = 2, diverges in 4 s).
      The corrected state becomes the new anchor.
   3. Prediction. Propagate the anchor to the control tick t (RK4 per ZOH piece), which
      compensates the latency: the law sees x(t), not x(t - latency).
@@ -102,6 +105,7 @@ class EstimatorConfig:
     w_velocity: float = 1.0  # rad/s
     w_rates: float = 20.0  # rad/s
     disturbance: bool = True  # estimate d (the integral part of the velocity/rate observers)
+    w_dt_max: float = 0.5  # observer bandwidths are capped at w_dt_max / (sample interval)
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -299,9 +303,10 @@ class StateEstimator:
             xp[i] += ka * e[i]
         xp[3], xp[5] = _wrap(xp[3]), _wrap(xp[5])
         d = list(self._d)
-        for i, w in ((6, c.w_velocity), (7, c.w_velocity), (8, c.w_velocity), (9, c.w_rates), (10, c.w_rates),
-                     (11, c.w_rates)):
-            xp[i] += min(1.0, 2.0 * w * dt) * e[i]
+        wmax = c.w_dt_max / dt  # the discrete observer is stable with margin only for w dt small
+        wv, wr = min(c.w_velocity, wmax), min(c.w_rates, wmax)
+        for i, w in ((6, wv), (7, wv), (8, wv), (9, wr), (10, wr), (11, wr)):
+            xp[i] += 2.0 * w * dt * e[i]
             if c.disturbance:
                 d[i - 6] += w * w * dt * e[i]
         self._d = tuple(d)

@@ -150,6 +150,8 @@ def cmd_sim(args) -> int:
         logs.event("rate_check", detail=rep.explain().replace("\n", " |"))
         sc = replace(sc, gains=gains, h_control=1.0 / args.rate, h_plant=min(sc.h_plant, 1.0 / args.rate),
                      integrator="rk4")
+    if args.nav:  # navigation model + state estimator between plant and controller, bounded commands
+        sc = replace(sc, nav=args.nav, nav_seed=args.nav_seed, saturate=True)
 
     def progress(t, d):
         logs.event("progress", scenario=sc.name, t_s=round(t, 1), sigma=round(d["sigma"], 3),
@@ -342,6 +344,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--no-plot", dest="plot", action="store_false", help="skip the figures")
     m.add_argument("--rate", type=_positive,
                    help="run the controller at this rate (Hz) with zero-order hold and admissible gains")
+    from ..vehicle_sim.navigation import profile_names
+
+    m.add_argument("--nav", metavar="PROFILE", choices=profile_names(),
+                   help="feed the controller a navigation model's output through the state estimator, tau saturated "
+                   f"at the actuator limits (profiles: {', '.join(profile_names())})")
+    m.add_argument("--nav-seed", type=int, default=0, help="seed of the navigation errors (default 0)")
     m.add_argument("--monte-carlo", type=int, metavar="SEEDS", help="random parameter-error batch, both controllers")
     m.add_argument("--workers", type=int, default=2, help="processes for --monte-carlo (default 2)")
     m.set_defaults(func=cmd_sim)

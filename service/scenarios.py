@@ -9,6 +9,20 @@ scenarios F-NOM / F-GESO live in ``fully_actuated_scenarios``.
 
 Which numbers come from the dissertation and which are recommended defaults is
 listed per scenario in ``SCENARIOS`` and in the README.
+
+Navigation (issue 10): with ``nav`` set (a ``vehicle_sim.navigation`` profile name or
+object) the controller no longer reads the plant's exact state: a seeded ``NavModel``
+produces samples at its rate, late, with noise, bias, drift and fix jumps, and a
+``control.estimator.StateEstimator`` turns them into the state at the control tick
+(``estimator``: None = "exact" for the ideal profile, "predictor" otherwise; or an
+``EstimatorConfig``). ``nav=None`` is the historical loop, unchanged. ``saturate`` clips
+tau at the preset's actuator limits inside the control step, with the adaptation frozen
+in the saturated channels. ``at_rate`` gives a scenario at a fixed control rate with
+admissible gains, as ``sim --rate`` and the service do.
+
+Metrics besides d_e: control effort (rms tau per axis after the transient, rms of its
+increments per second, time in saturation per axis) and, with navigation, the exact
+distance to the virtual target and the estimator's state error.
 """
 
 from __future__ import annotations
@@ -20,13 +34,14 @@ from typing import Callable
 
 import numpy as np
 
-from ..control import BacksteppingController, SpiralPath, UnderactuatedGains
+from ..control import BacksteppingController, Diagnostics, SpiralPath, UnderactuatedGains
 from ..planner import table_7_1
 from .feeder import WaypointFeeder
 from ..vehicle_sim import SimulationError, Simulator, load_preset
 from ..vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
 
-__all__ = ["Scenario", "RunResult", "SCENARIOS", "run", "scenario", "monte_carlo", "path_distance"]
+__all__ = ["Scenario", "RunResult", "SCENARIOS", "run", "scenario", "monte_carlo", "path_distance", "at_rate",
+           "tau_limits"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +67,38 @@ class Scenario:
     controller: str = "backstepping"  # or "ilos"
     preset: str = "torpedo-2.3m"
     provenance: dict = field(default_factory=dict)
+    nav: object = None  # None: exact state (historical loop); a navigation profile name or NavProfile
+    nav_seed: int = 0
+    nav_jumps: tuple = ()  # ((t, (dx, dy, dz)), ...) injected position jumps
+    estimator: object = None  # None: "exact" for the ideal profile, "predictor" otherwise; or an EstimatorConfig
+    saturate: bool = False  # clip tau at the preset's actuator limits in the control step
+
+
+def tau_limits(params, actuator_set: str = "underactuated"):
+    """Per-DOF (lo, hi) of tau from actuators that each act on one DOF (unit columns)."""
+    lo, hi = np.zeros(6), np.zeros(6)
+    for a in params.actuators.get(actuator_set, ()):
+        col = np.asarray(a.column, float)
+        nz = np.flatnonzero(col)
+        if len(nz) != 1 or col[nz[0]] != 1.0:
+            raise ValueError(f"{params.name}: actuator {a.name} is not a pure generalised force; "
+                             "tau limits need an allocation-aware bound")
+        lo[nz[0]] += a.min
+        hi[nz[0]] += a.max
+    return lo, hi
+
+
+def at_rate(sc: Scenario, rate_hz: float, h_plant: float | None = None) -> Scenario:
+    """The scenario with the controller at rate_hz (ZOH), gains lowered to admissible ones
+    (control.sampled.admissible_gains, as the service's build_gains does for k3 = auto) and the
+    RK4 plant at h_plant (default min(h_plant, 1/rate))."""
+    from ..control.sampled import admissible_gains
+    from ..vehicle_sim import load_preset
+
+    gains, _ = admissible_gains(sc.gains, load_preset(sc.preset).lumped(), rate_hz, sc.disturbance_bound)
+    hc = 1.0 / rate_hz
+    hp = min(sc.h_plant, hc) if h_plant is None else h_plant
+    return replace(sc, gains=gains, h_control=hc, h_plant=hp, integrator="rk4")
 
 
 @dataclass
@@ -94,9 +141,9 @@ def _reference(sc: Scenario):
     raise ValueError(f"unknown path {sc.path!r}")
 
 
-def make_controller(sc: Scenario, lumped: dict):
+def make_controller(sc: Scenario, lumped: dict, limits=None):
     if sc.controller == "backstepping":
-        return BacksteppingController(sc.gains, lumped, sc.disturbance_bound)
+        return BacksteppingController(sc.gains, lumped, sc.disturbance_bound, tau_limits=limits)
     if sc.controller == "ilos":
         from ..control.ilos import ILOSController
 
@@ -116,8 +163,23 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
     nominal = dict(lumped)
     if lumped_error is not None:
         nominal = {k: v * (1.0 + e) for (k, v), e in zip(lumped.items(), lumped_error)}
-    ctrl = make_controller(sc, nominal)
+    limits = tau_limits(params) if sc.saturate else None
+    ctrl = make_controller(sc, nominal, limits)
     ref, feeder = _reference(sc)
+    nav = est = None
+    if sc.nav is not None:
+        from ..control.estimator import EstimatorConfig, OffsetReference, StateEstimator, shift_sigma
+        from ..vehicle_sim.navigation import NavModel
+
+        nav = NavModel(sc.nav, sc.nav_seed, sc.nav_jumps)
+        cfg = sc.estimator
+        if cfg is None:
+            cfg = EstimatorConfig("exact" if nav._ideal else "predictor")
+        elif isinstance(cfg, str):
+            cfg = EstimatorConfig(cfg)
+        est = StateEstimator.for_vehicle(params, cfg, max_step=sc.h_control)
+        pc_used = est.position_correction
+        cref = OffsetReference(ref, cfg)  # the reference the controller follows
     state = ctrl.initial_state(0.0, sc.estimate_error, sc.estimate_pattern)
     sim = Simulator(params, sc.integrator, sc.disturbance, sc.current_ned, eta0=sc.eta0)
     T = sc.t_end if t_end is None else min(t_end, sc.t_end)
@@ -130,10 +192,29 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
     wall0 = time.perf_counter()
     t = 0.0
     tau = np.zeros(6)
+    effort = _Effort(sc.transient, sc.h_control, limits)
     for k in range(n_ctrl):
         t = k * sc.h_control
         x = sim._x
-        tau, state, d = ctrl.step(t, x[:6], x[6:], state, ref, sc.h_control)
+        if nav is None:
+            tau, state, d = ctrl.step(t, x[:6], x[6:], state, ref, sc.h_control)
+        else:
+            xs = est.update(t, nav.sample(t, x[:6], x[6:]))
+            if xs is None:  # no navigation solution yet: no thrust
+                tau, d = np.zeros(6), Diagnostics()
+                xs = (x[:6], x[6:])
+            else:
+                pc = est.position_correction
+                if pc != pc_used:  # the along-track part of a position correction moves the target with it
+                    dpc = (pc[0] - pc_used[0], pc[1] - pc_used[1], pc[2] - pc_used[2])
+                    state = replace(state, sigma=shift_sigma(ref, state.sigma, dpc))
+                    pc_used = pc
+                jump = est.pop_jump()
+                if jump is not None:  # a fix: the reference moves with the estimate (control.estimator)
+                    state = replace(state, sigma=cref.absorb(state.sigma, jump))
+                tau, state, d = ctrl.step(t, xs[0], xs[1], state, cref, sc.h_control)
+            est.command(t, tau)
+        effort.add(t, tau, d.saturated)
         if d.fault:
             faults.append((round(t, 4), d.fault))
         if d.invariant_violations:
@@ -144,8 +225,11 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
             if hasattr(ctrl, "check_state") and ctrl.check_state(state):
                 e1_violations += 1
             pd = ref.at(min(state.sigma, ref.sigma_range[1]))[0]
-            rows.append((t, *x, *tau, d.d_e, d.u_tilde, *d.eta_gamma, state.sigma, d.sigma_dot, d.u0, d.u_d, *pd,
-                         d.a1_over_de, d.ae_over_de, *d.cos_gamma, path_distance(ref, x[:3], state.sigma)))
+            row = (t, *x, *tau, d.d_e, d.u_tilde, *d.eta_gamma, state.sigma, d.sigma_dot, d.u0, d.u_d, *pd,
+                   d.a1_over_de, d.ae_over_de, *d.cos_gamma, path_distance(ref, x[:3], state.sigma))
+            if nav is not None:
+                row += (*xs[0], *xs[1], math.dist(pd, x[:3]))
+            rows.append(row)
             if progress is not None and t - last_progress >= 10.0:
                 last_progress = t
                 progress(t, {"d_e": d.d_e, "sigma": state.sigma, "sigma_end": ref.sigma_range[1]})
@@ -162,7 +246,64 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
     wall = time.perf_counter() - wall0
     series = _series(np.array(rows))
     metrics = _metrics(sc, series, faults, violations, e1_violations, wall, t, ref, state)
+    metrics |= effort.metrics()
+    if nav is not None:
+        metrics |= _nav_metrics(sc, series, nav, est)
     return RunResult(sc, metrics, series)
+
+
+_TAU_AXES = (0, 3, 4, 5)
+_TAU_NAMES = ("tau_u", "tau_v", "tau_w", "tau_p", "tau_q", "tau_r")
+
+
+class _Effort:
+    """Control effort at every control tick (not only at the recorded ones): rms of the
+    increments per second (tau_k - tau_k-1)/h after the transient (or the second half of a
+    shorter run, as the other metrics), and time in saturation per axis."""
+
+    def __init__(self, transient: float, h: float, limits):
+        self.transient, self.h, self.limits = transient, h, limits
+        self.taus: list = []
+        self.sat_steps = np.zeros(6, int)
+        self.sat_any = 0
+
+    def add(self, t: float, tau, saturated) -> None:
+        self.taus.append(tau)
+        if saturated:
+            self.sat_steps[list(saturated)] += 1
+            self.sat_any += 1
+
+    def metrics(self) -> dict:
+        tau = np.array(self.taus, float).reshape(-1, 6)
+        t = np.arange(len(tau)) * self.h
+        after = t >= self.transient
+        if not after[1:].any():
+            after = t >= 0.5 * t[-1] if len(t) else after
+        inc = np.diff(tau, axis=0)[after[1:]] / self.h
+        rms = np.sqrt(np.mean(inc * inc, axis=0)) if len(inc) else np.zeros(6)
+        return {"tau_increment_rms_per_s": {_TAU_NAMES[i]: float(rms[i]) for i in _TAU_AXES},
+                "saturation_time_s": {_TAU_NAMES[i]: float(self.sat_steps[i] * self.h) for i in _TAU_AXES},
+                "saturation_steps": int(self.sat_any),
+                "tau_limits": None if self.limits is None else
+                {_TAU_NAMES[i]: [float(self.limits[0][i]), float(self.limits[1][i])] for i in _TAU_AXES}}
+
+
+def _nav_metrics(sc, s, nav, est) -> dict:
+    after = s["t"] >= sc.transient
+    if not after.any():
+        after = s["t"] >= 0.5 * s["t"][-1]
+    err = np.concatenate([s["eta_est"] - s["eta"], s["nu_est"] - s["nu"]], axis=1)
+    err[:, 3] = np.remainder(err[:, 3] + math.pi, 2 * math.pi) - math.pi
+    err[:, 5] = np.remainder(err[:, 5] + math.pi, 2 * math.pi) - math.pi
+    names = ["x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"]
+    p = nav.profile
+    return {"navigation": {"profile": p.name, "seed": sc.nav_seed, "rate_hz": p.rate_hz, "latency_s": p.latency_s,
+                           "jumps": [[tj, list(map(float, d))] for tj, d in nav.jumps],
+                           "samples_taken": nav.taken, "samples_delivered": nav.delivered, "fixes": nav.fixes,
+                           "estimator": est.config.kind},
+            "estimate_error_abs_max": {n: float(np.nanmax(np.abs(err[:, i]))) for i, n in enumerate(names)},
+            "estimate_error_rms": {n: float(np.sqrt(np.nanmean(err[:, i] ** 2))) for i, n in enumerate(names)},
+            "d_e_true_after_transient": _stats(s["d_e_true"][after])}
 
 
 _COLS = (["t"] + [f"eta{i}" for i in range(6)] + [f"nu{i}" for i in range(6)] + [f"tau{i}" for i in range(6)]
@@ -172,12 +313,16 @@ _COLS = (["t"] + [f"eta{i}" for i in range(6)] + [f"nu{i}" for i in range(6)] + 
 
 def _series(a: np.ndarray) -> dict:
     c = {n: a[:, i] for i, n in enumerate(_COLS)}
+    extra = {}
+    if a.shape[1] > len(_COLS):  # with navigation: the estimated state and the exact distance to the target
+        k = len(_COLS)
+        extra = {"eta_est": a[:, k:k + 6], "nu_est": a[:, k + 6:k + 12], "d_e_true": a[:, k + 12]}
     return {"t": c["t"], "eta": a[:, 1:7], "nu": a[:, 7:13], "tau": a[:, 13:19], "d_e": c["d_e"],
             "u_tilde": c["u_tilde"], "eta_gamma": np.column_stack([c["phi"], c["gamma1"], c["gamma2"]]),
             "sigma": c["sigma"], "sigma_dot": c["sigma_dot"], "u0": c["u0"], "u_d": c["u_d"],
             "p_d": np.column_stack([c["xd"], c["yd"], c["zd"]]), "a1_over_de": c["a1_over_de"],
             "ae_over_de": c["ae_over_de"], "cos_gamma": np.column_stack([c["cos_gamma1"], c["cos_gamma2"]]),
-            "path_error": c["path_error"]}
+            "path_error": c["path_error"]} | extra
 
 
 def path_distance(ref, pos, sigma0: float, iters: int = 4) -> float:
