@@ -430,3 +430,11 @@ def test_thruster_curve_and_column_lag():
     assert A.make_force_fn()(0, 0, 0, -0.5)[1] == pytest.approx(-20)
     alloc = Allocation([th], (1,), p)
     assert alloc.allocate([0, 30, 0, 0, 0, 0]).command[0] == pytest.approx(0.5)
+
+
+def test_generated_actuated_step_equals_the_general_path():
+    p = load_preset("remus100")
+    kw = dict(nu0=[1.5, 0.1, 0, 0, 0, 0.05], actuators="underactuated", actuator0=[0.0, 0.0, 1000.0])
+    fast = Simulator(p, "rk4", **kw).run_commands([0.1, -0.05, 1400.0], 0.01, 300)
+    slow = Simulator(p, "rk4", disturbance=Disturbance(()), **kw).run_commands([0.1, -0.05, 1400.0], 0.01, 300)
+    assert np.allclose(fast, slow, rtol=1e-13, atol=1e-13)

@@ -9,7 +9,7 @@ derivative; the force is held constant over the step by the caller (ZOH).
 
 from __future__ import annotations
 
-__all__ = ["INTEGRATORS", "ORDER", "euler", "bs3", "rk4"]
+__all__ = ["INTEGRATORS", "ARRAY_INTEGRATORS", "ORDER", "euler", "bs3", "rk4"]
 
 
 def euler(f, t, x, h):
@@ -37,3 +37,33 @@ def rk4(f, t, x, h):
 
 INTEGRATORS = {"euler": euler, "ode1": euler, "bs3": bs3, "ode3": bs3, "rk4": rk4}
 ORDER = {"euler": 1, "bs3": 3, "rk4": 4}
+
+
+# The same schemes on one stacked numpy array (the batch path: one operation per stage
+# instead of one per state component); f(t, x) -> array of x's shape.
+def euler_array(f, t, x, h):
+    return x + h * f(t, x)
+
+
+def bs3_array(f, t, x, h):
+    k1 = f(t, x)
+    k2 = f(t + 0.5 * h, x + (0.5 * h) * k1)
+    k3 = f(t + 0.75 * h, x + (0.75 * h) * k2)
+    return x + (2.0 / 9.0 * h) * k1 + (1.0 / 3.0 * h) * k2 + (4.0 / 9.0 * h) * k3
+
+
+def rk4_array(f, t, x, h):
+    hh = 0.5 * h
+    k1 = f(t, x)
+    k2 = f(t + hh, x + hh * k1)
+    k3 = f(t + hh, x + hh * k2)
+    k4 = f(t + h, x + h * k3)
+    k2 += k3
+    k2 *= 2.0
+    k2 += k1
+    k2 += k4
+    k2 *= h / 6.0
+    return x + k2
+
+
+ARRAY_INTEGRATORS = {"euler": euler_array, "ode1": euler_array, "bs3": bs3_array, "ode3": bs3_array, "rk4": rk4_array}

@@ -155,3 +155,98 @@ def make_rhs(params: VehicleParams, with_current: bool = False, batch: bool = Fa
     fn = ns["rhs"]
     fn.source = src
     return fn
+
+
+def make_batch_rhs(params: VehicleParams, with_current: bool = False):
+    """State derivative of N vehicles on stacked arrays: f(X (12, N), tau (6, N)[, v_c NED (3,)]) -> (12, N).
+
+    The same equations as ``model.py`` with the constant matrices applied by
+    matrix products (M_RB nu, M_A nu_r, D_l nu_r, M^-1 F), so a step costs a few
+    dozen numpy operations whatever the vehicle (the batch path's cost is the
+    number of operations, not their size). Optional terms use ``model``'s
+    functions.
+    """
+    from . import model
+
+    M_RB, M_A, D_l = params.M_RB, params.M_A, params.D_l
+    Mtot = params.M
+    Minv = scipy.linalg.cho_solve(scipy.linalg.cho_factor(params.M), np.eye(6))
+    dq = params.d_quad[:, None]
+    quad = bool(np.any(params.d_quad))
+    decay = params.damping_decay[:, None]
+    W, B = params.W, params.B
+    xg, yg, zg = (params.r_g * W - params.r_b * B).tolist()
+    WB = W - B
+    optional = params.munk != "full" or params.hull is not None or params.cross_flow is not None
+
+    def f(X, tau, vc=None):
+        phi, th, psi = X[3], X[4], X[5]
+        c = np.cos(X[3:6])
+        s = np.sin(X[3:6])
+        cf, ct, cp = c
+        sf, st, sp = s
+        u, v, w, p, q, r = X[6:12]
+        out = np.empty_like(X)
+        sfst, cfst = sf * st, cf * st
+        j11 = cp * ct; j12 = sfst * cp - sp * cf; j13 = sp * sf + cfst * cp
+        j21 = sp * ct; j22 = cp * cf + sfst * sp; j23 = cfst * sp - cp * sf
+        j32 = sf * ct; j33 = cf * ct
+        out[0] = j11 * u + j12 * v + j13 * w
+        out[1] = j21 * u + j22 * v + j23 * w
+        out[2] = j32 * v + j33 * w - st * u
+        a = (sf * q + cf * r) / ct
+        out[3] = p + a * st
+        out[4] = cf * q - sf * r
+        out[5] = a
+        nu = X[6:12]
+        if with_current:
+            vn, ve, vd = vc
+            uc = j11 * vn + j21 * ve - st * vd
+            vcb = j12 * vn + j22 * ve + j32 * vd
+            wc = j13 * vn + j23 * ve + j33 * vd
+            nu_r = nu.copy()
+            nu_r[0] -= uc; nu_r[1] -= vcb; nu_r[2] -= wc
+            Pm, Am = M_RB @ nu, M_A @ nu_r
+            ur, vr, wr = nu_r[0], nu_r[1], nu_r[2]
+            C = np.empty_like(nu)  # C_RB(nu) nu + C_A(nu_r) nu_r (Kirchhoff form)
+            C[0] = q * (Pm[2] + Am[2]) - r * (Pm[1] + Am[1])
+            C[1] = r * (Pm[0] + Am[0]) - p * (Pm[2] + Am[2])
+            C[2] = p * (Pm[1] + Am[1]) - q * (Pm[0] + Am[0])
+            C[3] = v * Pm[2] - w * Pm[1] + vr * Am[2] - wr * Am[1] + q * (Pm[5] + Am[5]) - r * (Pm[4] + Am[4])
+            C[4] = w * Pm[0] - u * Pm[2] + wr * Am[0] - ur * Am[2] + r * (Pm[3] + Am[3]) - p * (Pm[5] + Am[5])
+            C[5] = u * Pm[1] - v * Pm[0] + ur * Am[1] - vr * Am[0] + p * (Pm[4] + Am[4]) - q * (Pm[3] + Am[3])
+            ncd = np.zeros_like(nu)  # nu_c_dot = (-w x nu_c, 0)
+            ncd[0] = r * vcb - q * wc; ncd[1] = p * wc - r * uc; ncd[2] = q * uc - p * vcb
+            F = tau - C + M_A @ ncd
+        else:
+            nu_r = nu
+            T = Mtot @ nu  # C_RB and C_A share nu: the Kirchhoff form with M = M_RB + M_A
+            C = np.empty_like(nu)
+            C[0] = q * T[2] - r * T[1]
+            C[1] = r * T[0] - p * T[2]
+            C[2] = p * T[1] - q * T[0]
+            C[3] = v * T[2] - w * T[1] + q * T[5] - r * T[4]
+            C[4] = w * T[0] - u * T[2] + r * T[3] - p * T[5]
+            C[5] = u * T[1] - v * T[0] + p * T[4] - q * T[3]
+            F = tau - C
+        lin = D_l @ nu_r
+        if decay.any():
+            lin = lin * np.exp(-decay * np.sqrt((nu_r[:3] ** 2).sum(0)))
+        F -= lin
+        if quad:
+            F -= dq * np.abs(nu_r) * nu_r
+        ctsf, ctcf = ct * sf, j33
+        if WB:
+            F[0] -= WB * st; F[1] += WB * ctsf; F[2] += WB * ctcf
+        if yg or zg:
+            F[3] -= -yg * ctcf + zg * ctsf
+        F[4] -= zg * st + xg * ctcf if xg else zg * st
+        if xg or yg:
+            F[5] -= -xg * ctsf - yg * st
+        if optional:
+            nr = nu_r.T
+            F += (model.munk_removed(params, nr) + model.hull_lift_drag(params, nr) + model.cross_flow(params, nr)).T
+        out[6:12] = Minv @ F
+        return out
+
+    return f

@@ -24,9 +24,9 @@ from typing import Callable
 import numpy as np
 
 from .environment import Disturbance
-from .integrators import INTEGRATORS
+from .integrators import ARRAY_INTEGRATORS, INTEGRATORS
 from .actuators import ActuatorSet
-from .kernel import make_rhs
+from .kernel import make_batch_rhs, make_rhs
 from .params import VehicleParams
 
 __all__ = ["SimulationError", "Simulator", "BatchSimulator"]
@@ -110,10 +110,37 @@ class Simulator:
             return lambda t, x: rhs(*x, *args)
         return lambda t, x: rhs(*x, *[a + b for a, b in zip(tau, dist(t))], *cur)
 
+    def _fast_actuated(self):
+        """Generated f(*state, *tau, *commands): kernel + actuator forces + lags in one call (no current, no
+        disturbance: the common case)."""
+        if getattr(self, "_fa", None) is None:
+            A = self.actuators
+            n = A.n
+            st = ", ".join(f"s{k}" for k in range(n))
+            cs = ", ".join(f"c{k}" for k in range(n))
+            lags = []
+            for k in range(n):
+                T, rate = float(A.tc[k]), float(A.rate[k])
+                e = "0.0" if T == 0 else f"(c{k} - s{k}) * {1.0 / T!r}"
+                if T and math.isfinite(rate):
+                    e = f"min(max({e}, {-rate!r}), {rate!r})"
+                lags.append(e)
+            src = (f"def fa(x, y, z, phi, th, psi, u, v, w, p, q, r, {st}, X, Y, Z, K, M, N, {cs}):\n"
+                   f"    a0, a1, a2, a3, a4, a5 = act(u, v, w, {st})\n"
+                   f"    return rhs(x, y, z, phi, th, psi, u, v, w, p, q, r, X + a0, Y + a1, Z + a2, K + a3, M + a4, "
+                   f"N + a5) + ({', '.join(lags)},)\n")
+            ns = {"act": self._act, "rhs": self._rhs, "min": min, "max": max}
+            exec(compile(src, "<vehicle_sim.simulator actuated>", "exec"), ns)
+            self._fa = ns["fa"]
+        return self._fa
+
     def _deriv_actuated(self, tau: tuple) -> Callable:
         rhs, act, dist = self._rhs, self._act, self.disturbance
         cur = self.current_ned if self._with_current else ()
         A = self.actuators
+        if dist is None and not cur:
+            fa, args = self._fast_actuated(), tuple(tau) + tuple(self.command)
+            return lambda t, x: fa(*x, *args)
         # first-order lags (c - x) / T, rate-limited; actuators without dynamics follow the command (x_dot = 0)
         lags = []
         for k in range(A.n):
@@ -203,25 +230,53 @@ class BatchSimulator:
 
     State is a (12, N) array; tau is (6,) or (6, N); the disturbance, if any,
     is a callable t -> (6,) or (6, N). Same equations as `Simulator` (the
-    generated kernel on numpy arrays).
+    matrix form on stacked arrays, ``kernel.make_batch_rhs``).
     """
 
     def __init__(self, params: VehicleParams, n: int, integrator: str = "rk4",
                  disturbance: Callable | None = None, current_ned=(0.0, 0.0, 0.0), x0=None, t0: float = 0.0):
         self.n = int(n)
-        self._step = _integrator(integrator)
+        _integrator(integrator)
+        self._step = ARRAY_INTEGRATORS[integrator]
         self.disturbance = disturbance
         self.current_ned = tuple(float(c) for c in current_ned)
         self._with_current = any(self.current_ned)
-        self._rhs = make_rhs(params, self._with_current, batch=True)
+        self._rhs = make_batch_rhs(params, self._with_current)
         x = np.zeros((12, self.n)) if x0 is None else np.broadcast_to(np.asarray(x0, float).reshape(12, -1), (12, self.n))
         self.x = np.array(x, float)
         self.t = float(t0)
+
+    def _fast_actuated(self):
+        """Generated f(*state, *tau, *commands): kernel + actuator forces + lags in one call (no current, no
+        disturbance: the common case)."""
+        if getattr(self, "_fa", None) is None:
+            A = self.actuators
+            n = A.n
+            st = ", ".join(f"s{k}" for k in range(n))
+            cs = ", ".join(f"c{k}" for k in range(n))
+            lags = []
+            for k in range(n):
+                T, rate = float(A.tc[k]), float(A.rate[k])
+                e = "0.0" if T == 0 else f"(c{k} - s{k}) * {1.0 / T!r}"
+                if T and math.isfinite(rate):
+                    e = f"min(max({e}, {-rate!r}), {rate!r})"
+                lags.append(e)
+            src = (f"def fa(x, y, z, phi, th, psi, u, v, w, p, q, r, {st}, X, Y, Z, K, M, N, {cs}):\n"
+                   f"    a0, a1, a2, a3, a4, a5 = act(u, v, w, {st})\n"
+                   f"    return rhs(x, y, z, phi, th, psi, u, v, w, p, q, r, X + a0, Y + a1, Z + a2, K + a3, M + a4, "
+                   f"N + a5) + ({', '.join(lags)},)\n")
+            ns = {"act": self._act, "rhs": self._rhs, "min": min, "max": max}
+            exec(compile(src, "<vehicle_sim.simulator actuated>", "exec"), ns)
+            self._fa = ns["fa"]
+        return self._fa
 
     def _deriv_actuated(self, tau: tuple) -> Callable:
         rhs, act, dist = self._rhs, self._act, self.disturbance
         cur = self.current_ned if self._with_current else ()
         A = self.actuators
+        if dist is None and not cur:
+            fa, args = self._fast_actuated(), tuple(tau) + tuple(self.command)
+            return lambda t, x: fa(*x, *args)
         # first-order lags (c - x) / T, rate-limited; actuators without dynamics follow the command (x_dot = 0)
         lags = []
         for k in range(A.n):
@@ -276,12 +331,13 @@ class BatchSimulator:
         rhs, dist = self._rhs, self.disturbance
         cur = self.current_ned if self._with_current else ()
 
+        cur = cur or None
+
         def f(t, x):
             force = tau if dist is None else tau + np.asarray(dist(t), float).reshape(6, -1)
-            return rhs(*x, *force, *cur)
+            return rhs(x, force, cur)
 
-        x = self._step(f, self.t, tuple(self.x), dt)
-        self.x = np.array(x)
+        self.x = self._step(f, self.t, self.x, dt)
         self.x[3] = np.remainder(self.x[3] + math.pi, TWO_PI) - math.pi
         self.x[5] = np.remainder(self.x[5] + math.pi, TWO_PI) - math.pi
         self.t += dt

@@ -8,7 +8,11 @@ single-step API (`Simulator.step`) and the constant-input run path
 batch path (`BatchSimulator`, vehicle-steps/s at N = 1000). The peer, measured
 in the same run, is the readable numpy matrix form (`vehicle_sim.model`)
 driven by the same RK4: what a straightforward implementation costs.
-Medians of 5 repeats.
+Then the actuator-model step cost (remus100 with propeller and fin models and
+their lags integrated with the body, and the surrogate with its column
+actuators as states) against the tau-level step, and the fidelity figures:
+the max errors of remus100 against each of Fossen's reference runs
+(tests/test_fidelity.py). Medians of 5 repeats.
 """
 
 from __future__ import annotations
@@ -87,5 +91,52 @@ def main() -> None:
         print(f"| {n:,} | rk4 | {rate(batch, steps) * n:,.0f} |")
 
 
+def actuator_table() -> None:
+    print()
+    print("| RK4, dt = 0.01 s | run() steps/s | us per step |")
+    print("|---|---|---|")
+    cases = [("torpedo-2.3m, tau level", load_preset(), None, None),
+             ("remus100, tau level", load_preset("remus100"), None, None),
+             ("remus100, actuator models + lags", load_preset("remus100"), "underactuated", [0.1, -0.05, 1200.0])]
+    for label, p, acts, cmd in cases:
+        sim = Simulator(p, "rk4", nu0=[1.5, 0, 0, 0, 0, 0], actuators=acts,
+                        actuator0=None if acts is None else [0, 0, 1200.0])
+
+        def go(n, sim=sim, cmd=cmd):
+            if cmd is None:
+                sim.run([20.0, 0, 0, 0, 0.1, 0.1], 0.01, n)
+            else:
+                sim.run_commands(cmd, 0.01, n)
+            sim.reset(nu0=[1.5, 0, 0, 0, 0, 0], actuator0=None if cmd is None else [0, 0, 1200.0])
+
+        r = rate(go, 5000)
+        print(f"| {label} | {r:,.0f} | {1e6 / r:.1f} |")
+
+
+def fidelity_table() -> None:
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    try:
+        from test_fidelity import CASES, REF, fidelity
+    except ImportError as e:  # pragma: no cover
+        print(f"(fidelity table skipped: {e})")
+        return
+    if not REF.exists():
+        print(f"(fidelity table skipped: no {REF})")
+        return
+    print()
+    print("| reference run (Fossen, remus100) | distance (m) | position error (% of distance) | heading (deg) "
+          "| roll/pitch (deg) | speed (% of peak) | u,v,w (% of peak speed) | actuators (% of range) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in CASES:
+        e = fidelity(name)
+        print(f"| {name} | {e['distance_m']:.1f} | {e['position_pct']:.3f} | {e['heading_deg']:.3f} | "
+              f"{e['roll_pitch_deg']:.3f} | {e['speed_pct']:.3f} | {e['uvw_pct']:.3f} | {e['actuator_pct']:.3f} |")
+
+
 if __name__ == "__main__":
     main()
+    actuator_table()
+    fidelity_table()
