@@ -11,6 +11,7 @@ point-circle and circle-circle joins (Dubins CSC words included).
 
 from __future__ import annotations
 
+import math
 from math import atan2, cos, hypot, pi, sin, sqrt
 
 import numpy as np
@@ -18,7 +19,7 @@ import numpy as np
 __all__ = ["Prim", "tangent", "arc_angle", "end_pose", "evaluate", "dubins"]
 
 TAU = 2.0 * pi
-_SNAP = 1e-9  # an arc angle within this of a full turn is a zero turn (rounding)
+_SNAP = 1e-11  # an arc angle within this of a full turn (or of zero) is a zero turn (rounding)
 
 # a primitive: (x, y, psi, kappa, length): start pose, signed curvature, horizontal length
 Prim = tuple
@@ -52,10 +53,11 @@ def end_pose(p: Prim) -> tuple[float, float, float]:
     x, y, psi, k, L = p
     if k == 0.0:
         return x + L * cos(psi), y + L * sin(psi), psi
-    pe = psi + k * L
-    r = 1.0 / k
-    cx, cy = x - r * sin(psi), y + r * cos(psi)
-    return cx + r * sin(pe), cy - r * cos(pe), pe
+    # chord form p0 + s sinc(k s / 2) u(psi + k s / 2): exact and free of the
+    # cancellation of the centre form for huge radii
+    h = 0.5 * k * L
+    c = L * (sin(h) / h if h else 1.0)
+    return x + c * cos(psi + h), y + c * sin(psi + h), psi + k * L
 
 
 def evaluate(p: Prim, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -63,10 +65,10 @@ def evaluate(p: Prim, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x, y, psi, k, _ = p
     if k == 0.0:
         return x + s * cos(psi), y + s * sin(psi)
-    r = 1.0 / k
-    cx, cy = x - r * sin(psi), y + r * cos(psi)
-    a = psi + k * s
-    return cx + r * np.sin(a), cy - r * np.cos(a)
+    h = 0.5 * k * s
+    c = s * np.sinc(h / pi)
+    a = psi + h
+    return x + c * np.cos(a), y + c * np.sin(a)
 
 
 def _heading_on(c, rho: float, p) -> float:
@@ -110,6 +112,12 @@ def dubins(p0, psi0: float, p1, psi1: float, R: float) -> tuple[float, list[Prim
 
     Returns (length, primitives); zero-length pieces are dropped.
     """
+    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+    fwd, lat = dx * cos(psi0) + dy * sin(psi0), -dx * sin(psi0) + dy * cos(psi0)
+    if fwd >= 0 and abs(lat) <= 1e-9 * max(1.0, R) and abs(math.remainder(psi1 - psi0, TAU)) <= 1e-9:
+        # the goal lies straight ahead with the same heading: a line (the six words would
+        # return a rounding-sized S-curve here)
+        return fwd, ([(float(p0[0]), float(p0[1]), float(psi0), 0.0, fwd)] if fwd > 1e-12 else [])
     words = dubins_words(p0, psi0, p1, psi1, R)
     length, pieces = min(words, key=lambda w: w[0])
     prims: list[Prim] = []

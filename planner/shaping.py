@@ -78,7 +78,7 @@ bit for bit).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from math import atan2, cos, hypot, isfinite, pi, sin, sqrt
 
 import numpy as np
@@ -275,15 +275,23 @@ class MissionShaper:
         last = self._last_ned
         if last is not None and math.dist(ned, last) < self.merge:
             self._el[-1].goals[-1][1].append(key)
+            self._strictest(self._el[-1], target)
             self.info.append(f"target {key}: within {self.merge} m of the previous target, merged")
         elif last is not None and hypot(ned[0] - self._el[-1].xy[0], ned[1] - self._el[-1].xy[1]) < self.merge:
             self._el[-1].goals.append([ned[2], [key], ned])
+            self._strictest(self._el[-1], target)
             self.info.append(f"target {key}: vertical leg ({ned[2] - last[2]:+.2f} m), helix at the point")
             self._last_ned = ned
         else:
             self._el.append(_Elem(target, ned))
             self._last_ned = ned
         self._advance()
+
+    @staticmethod
+    def _strictest(e: _Elem, t: Target) -> None:
+        """A merged or stacked target shares its element's corner: the strictest requirement wins."""
+        if t.acceptance < e.t.acceptance or (t.through and not e.t.through):
+            e.t = replace(e.t, acceptance=min(t.acceptance, e.t.acceptance), through=e.t.through or t.through)
 
     def finish(self) -> None:
         if self._finished:
@@ -292,7 +300,7 @@ class MissionShaper:
         self._advance()
         if self._nbody == 0 and self.start is not None and self._seg_knot is None and not self._infinite:
             s = self.start
-            self._item(_Knot(s.ned[0], s.ned[1], s.psi, s.ned[2], exact=True))
+            self._item(_Knot(s.ned[0], s.ned[1], s.psi, s.ned[2], exact=True, loiter=self.R))
         if self._st_open and not self._infinite:
             k = self._seg_knot
             self._close((k.x, k.y, k.z))
@@ -486,7 +494,7 @@ class MissionShaper:
 
         if lead:
             s = self.start
-            items.append(_Knot(s.ned[0], s.ned[1], s.psi, s.ned[2], exact=True))
+            items.append(_Knot(s.ned[0], s.ned[1], s.psi, s.ned[2], exact=True, loiter=R))
 
         def lead_in(px, py, psi):
             s = self.start
@@ -587,10 +595,18 @@ class MissionShaper:
                 dpsi = math.remainder(po - pi_, TAU)
                 th = abs(dpsi)
                 Rf = 0.0
+                # a depth kink at the anchor: the sample chord misses the anchor's depth by
+                # up to ds/4 |m_in - m_out| <= ds/4 (|m_in| + |m_out|), |m| <= tan(max_climb)
+                z_prev = el[k - 1].goals[-1][0]
+                z_next = el[k + 1].goals[0][0]
+                kinks = (z0 != z_prev) + (e.goals[-1][0] != z_next or len(e.goals) > 1)
+                dz_kink = 0.25 * self.ds * self.tan * kinks
+                if th <= 1e-9 and e.t.acceptance < dz_kink + 1e-12:
+                    through = True
                 if th > 1e-9 and not through:
-                    acc = e.t.acceptance - self.ds ** 2 / (8 * R)
+                    acc = e.t.acceptance - self.ds ** 2 / (8 * R) - dz_kink
                     sec1 = 1.0 / cos(0.5 * th) - 1.0 if th < pi else math.inf
-                    r_acc = acc / sec1 if acc > 0 else 0.0
+                    r_acc = (acc / sec1 if sec1 > 0 else math.inf) if acc > 0 else 0.0
                     r_leg = 0.5 * min(leg_in[3], leg_out[3]) / math.tan(0.5 * th) if th < pi else 0.0
                     Rf = min(r_acc, r_leg)
                 if th <= 1e-9:
