@@ -438,3 +438,20 @@ def test_generated_actuated_step_equals_the_general_path():
     fast = Simulator(p, "rk4", **kw).run_commands([0.1, -0.05, 1400.0], 0.01, 300)
     slow = Simulator(p, "rk4", disturbance=Disturbance(()), **kw).run_commands([0.1, -0.05, 1400.0], 0.01, 300)
     assert np.allclose(fast, slow, rtol=1e-13, atol=1e-13)
+
+
+def test_lumped_parameters_of_a_general_preset_or_the_reason_why_not():
+    p = load_preset("remus100")
+    L = p.lumped()  # the symmetric-torpedo approximation about the CG
+    assert L["alpha_g"] == pytest.approx(0.02 * p.W)
+    assert L["m1"] == pytest.approx(p.mass - p.added_mass[0, 0])
+    assert L["m5"] == pytest.approx(p.inertia[1, 1] - p.added_mass[4, 4] - p.added_mass[0, 0] * 0.02 ** 2, rel=1e-9)
+    assert L["d_u"] == pytest.approx(0.5 * p.rho * p.hull.area * p.hull.cd0)
+    assert L["d_w"] == L["d_v"] > 0 and L["d_q"] == L["d_r"] > 0
+    with pytest.raises(ParameterError, match="CB straight above the CG"):
+        dataclasses.replace(p, r_b=np.array([0.05, 0.0, 0.0])).lumped()
+    with pytest.raises(ParameterError, match="neutral buoyancy"):
+        dataclasses.replace(p, volume=p.volume * 1.1).lumped()
+    fins_only = {"underactuated": tuple(a for a in p.actuators["underactuated"] if a.name != "stern_planes")}
+    with pytest.raises(ParameterError, match="cannot produce M"):
+        dataclasses.replace(p, actuators=fins_only).lumped()

@@ -193,9 +193,15 @@ class VehicleParams:
     def lumped(self) -> dict[str, float]:
         """The 19 parameters of the simplified model (3.49): m1..m6, d1..d6, du..dr, alpha_g.
 
-        Valid for the symmetric torpedo of Remarks 3.2.1-3.2.5; raises otherwise.
+        Exact for the symmetric torpedo of Remarks 3.2.1-3.2.5 (origin at the CG, diagonal M and D); any
+        other preset gets the symmetric-torpedo approximation about its CG (``lumped_about_cg``), or a
+        ParameterError naming why the controller cannot serve it.
         """
         where = self.name
+        exact = (not np.any(self.r_g != 0) and not np.any(self.r_b[:2] != 0) and self.hull is None
+                 and self.cross_flow is None and not np.any(self.damping_decay))
+        if not exact:
+            return self.lumped_about_cg()
         if np.any(self.r_g != 0) or np.any(self.r_b[:2] != 0):
             raise ParameterError(where, "r_g/r_b", "the simplified model needs the origin at the CG and x_B = y_B = 0")
         for nm, A in (("M", self.M), ("linear_damping", self.D_l)):
@@ -207,6 +213,77 @@ class VehicleParams:
         out = {f"m{i + 1}": float(m[i]) for i in range(6)} | {f"d{i + 1}": float(d[i]) for i in range(6)}
         out |= {f"d_{c}": float(v) for c, v in zip("uvwpqr", dq)}
         out["alpha_g"] = float((self.r_g[2] - self.r_b[2]) * self.W)
+        return out
+
+
+    def lumped_about_cg(self, speed: float | None = None, coupling_limit: float = 0.25) -> dict[str, float]:
+        """The 19 lumped parameters of (3.49) for a general preset: the symmetric-torpedo approximation.
+
+        * M and D_l are moved to the CG, M_CG = H(-r_g)^T M H(-r_g) (Fossen 2021, (3.45)), and their
+          diagonals kept; an off-diagonal coupling |A_ij| / sqrt(A_ii A_jj) above ``coupling_limit``
+          (after the move) is refused.
+        * Speed-dependent terms are linearised at ``speed`` (default the preset's nominal speed): the
+          decaying linear damping at exp(-c U); hull drag adds d_u = 1/2 rho S CD_0, hull lift the
+          linear heave damping 1/2 rho S (CL_alpha + CD_0) U; cross-flow strips add
+          d_v = 1/2 rho T Cd sum dx and d_r = 1/2 rho T Cd sum |x_i|^3 dx (vertical plane: d_w, d_q
+          with B). A hull with cross-flow in the horizontal plane only is taken as axisymmetric:
+          d_w, d_q copy d_v, d_r (the symmetric torpedo's vertical plane equals its horizontal one).
+        * alpha_g = (z_G - z_B) W; the CB must lie straight above the CG and W = B.
+        * The 'underactuated' actuator set must produce X, M and N (a roll moment it cannot make
+          independently is left to the adaptation).
+        The controller's adaptation absorbs the rest (cross-couplings, Munk terms, fin side forces).
+        """
+        where = self.name
+        if abs(self.W - self.B) > 1e-9 * self.W:
+            raise ParameterError(where, "volume", f"the controller needs neutral buoyancy W = B (W - B = {self.W - self.B:.3g} N)")
+        if np.any(np.abs(self.r_g[:2] - self.r_b[:2]) > 1e-9):
+            raise ParameterError(where, "r_g/r_b", "the controller needs the CB straight above the CG "
+                                 f"(x_G - x_B, y_G - y_B = {(self.r_g[:2] - self.r_b[:2]).tolist()} m)")
+        bgz = float(self.r_g[2] - self.r_b[2])
+        if not bgz > 0:
+            raise ParameterError(where, "r_g/r_b", f"the controller needs the CB above the CG (BG_z = {bgz} m <= 0)")
+        U = self.nominal_speed if speed is None else float(speed)
+        Hm = np.eye(6)
+        Hm[:3, 3:] = skew(-self.r_g).T
+        M = Hm.T @ self.M @ Hm
+        D = Hm.T @ self.D_l @ Hm
+        for nm, A in (("M", M), ("linear_damping", D)):
+            d = np.sqrt(np.abs(np.outer(np.diag(A), np.diag(A))))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(d > 0, np.abs(A - np.diag(np.diag(A))) / d, 0.0)
+            if ratio.max() > coupling_limit:
+                i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
+                raise ParameterError(where, nm, f"coupling ({i}, {j}) about the CG is {ratio.max():.2f} of the diagonal "
+                                     f"(> {coupling_limit}): the symmetric-torpedo approximation does not hold")
+        m = np.diag(M).copy()
+        d = np.diag(D) * np.exp(-self.damping_decay * U)
+        dq = self.d_quad.copy()
+        if self.hull is not None:
+            h = self.hull
+            dq[0] += 0.5 * self.rho * h.area * h.cd0
+            d[2] += 0.5 * self.rho * h.area * (h.cl_alpha + h.cd0) * U
+        cf = self.cross_flow
+        if cf is not None:
+            x, dx = cf.stations, cf.length / cf.strips
+            for plane, width, (iv, ir) in (("horizontal", cf.draft, (1, 5)), ("vertical", cf.beam, (2, 4))):
+                if plane in cf.planes:
+                    c = 0.5 * self.rho * width * cf.cd_2d * dx
+                    dq[iv] += c * len(x)
+                    dq[ir] += c * float(np.sum(np.abs(x) ** 3))
+            if "vertical" not in cf.planes:
+                dq[2], dq[4] = max(dq[2], dq[1]), max(dq[4], dq[5])
+        if "underactuated" not in self.actuators:
+            raise ParameterError(where, "actuators", "the controller needs an 'underactuated' actuator set")
+        from .actuators import Allocation
+
+        served = Allocation.from_params(self, "underactuated").served
+        missing = [n for k, n in zip((0, 4, 5), "XMN") if k not in served]
+        if missing:
+            raise ParameterError(where, "actuators.underactuated", f"cannot produce {', '.join(missing)} "
+                                 "(the path-following controller needs surge force, pitch and yaw moments)")
+        out = {f"m{i + 1}": float(m[i]) for i in range(6)} | {f"d{i + 1}": float(d[i]) for i in range(6)}
+        out |= {f"d_{c}": float(v) for c, v in zip("uvwpqr", dq)}
+        out["alpha_g"] = bgz * self.W
         return out
 
 
