@@ -238,6 +238,7 @@ class MissionShaper:
         self._st_open = False
         self._st_i0 = 0  # global index of the stretch origin sample
         self._st_prims: list = []  # (S0, L3, prim, z0, m, f)
+        self._st_p0 = 0  # first primitive still needed for sampling
         self._st_S = 0.0  # 3-D length of final primitives in the stretch
         self._st_j = 1  # next regular sample index
         self._st_pos: np.ndarray | None = None  # positions after closing
@@ -726,6 +727,7 @@ class MissionShaper:
         self._st_open = True
         self._st_i0 = self._n - 1
         self._st_prims = []
+        self._st_p0 = 0
         self._st_S = 0.0
         self._st_j = 1
         self._st_anchors = []
@@ -801,7 +803,13 @@ class MissionShaper:
         out = np.empty((len(S), 3))
         if not len(S):
             return out
-        prims = self._st_prims
+        # primitives wholly before the first requested position are never needed again
+        prims, p0 = self._st_prims, self._st_p0
+        first = S[0]
+        while p0 + 1 < len(prims) and prims[p0 + 1][0] <= first:
+            p0 += 1
+        self._st_p0 = p0
+        prims = prims[p0:]
         starts = np.array([p[0] for p in prims])
         idx = np.clip(np.searchsorted(starts, S, side="right") - 1, 0, len(prims) - 1)
         for i in np.unique(idx):
