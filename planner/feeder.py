@@ -8,7 +8,9 @@ least one segment ahead (spec 8.2). The shaper's own end (``finish``: the last
 leg, which depends on nothing after it) and the planner's ``finish()`` (the
 tail ending at rest on the last sample) are deferred until sigma is within
 ``finish_margin`` of the committed end: until then the mission can still grow
-(``extend``) without disturbing anything already committed.
+(``extend``) without disturbing anything already committed. Targets are pushed
+into the shaper only when its samples are needed, so no tick shapes the whole
+mission.
 """
 
 from __future__ import annotations
@@ -21,8 +23,11 @@ __all__ = ["SampleFeeder"]
 
 
 class SampleFeeder:
-    def __init__(self, shaper, kind: str = "bspline", window: int = 7, v0=None, finish_margin: float = 1.0):
+    def __init__(self, shaper, targets=(), kind: str = "bspline", window: int = 7, v0=None,
+                 finish_margin: float = 1.0):
         self.shaper = shaper
+        self.targets = list(targets)  # pushed into the shaper one at a time, when its samples are needed
+        self._next_target = 0
         self.window = window
         self.planner = StreamingPlanner(kind, window, v0=v0)
         self.finish_margin = finish_margin
@@ -46,7 +51,11 @@ class SampleFeeder:
             pts, anchors = self.shaper.take(upto - self.pushed)
             self.anchors.update(anchors)
             if not pts:
-                return
+                if self._next_target >= len(self.targets):
+                    return
+                self.shaper.push(self.targets[self._next_target])
+                self._next_target += 1
+                continue
             for p in pts:
                 self.planner.push(p)
             self.pushed += len(pts)
@@ -70,6 +79,5 @@ class SampleFeeder:
         """Append shaping targets; False if the shaper's end was already committed (replan instead)."""
         if self.shaper_finished:
             return False
-        for t in targets:
-            self.shaper.push(t)
+        self.targets += list(targets)
         return True

@@ -41,7 +41,7 @@ from . import logs
 from .executor import (Completed, ExecutionError, Executor, Fault, ItemReached, MissionLimits, Reacquired,
                        u0_for_speed)
 from .vehicle import max_speed, turn_radius
-from .geodesy import Home, ned_to_geodetic
+from .geodesy import Home, geodetic_to_ned, ned_to_geodetic
 from .mission import MissionError
 from .protocol import MissionCommitted, MissionProtocol, Send, SetCurrent, Status
 from .store import MissionStore, StoreError
@@ -52,6 +52,7 @@ MANUAL, HOLD, AUTO = 19, 16, 3  # ArduSub's MANUAL, POSHOLD, AUTO
 MODE_NAMES = {MANUAL: "MANUAL", HOLD: "HOLD", AUTO: "AUTO"}
 MODE_HELP = "3 AUTO, 16 HOLD (ArduSub POSHOLD), 19 MANUAL"
 PEER_TIMEOUT = 30.0
+MIN_INTERVAL_US, MAX_INTERVAL_US = 2e4, 6e7  # 50 Hz .. once a minute
 VERSION = (0, 1, 0)
 
 
@@ -147,7 +148,8 @@ class Service:
         if cfg["control"]["speed"] > self.max_speed:
             raise GainError(f"control.speed {cfg['control']['speed']:g} m/s is above what {backend.params.name} can "
                             f"hold ({self.max_speed:.2f} m/s at 80 % of its thrust)")
-        r_min = turn_radius(backend.params, cfg["control"]["speed"]) if ms["turn_radius"] == "auto" else ms["turn_radius"]
+        r_min = (turn_radius(backend.params, cfg["control"]["speed"], ms["design_current"])
+                 if ms["turn_radius"] == "auto" else ms["turn_radius"])
         self.limits = MissionLimits(turn_radius=r_min, max_climb_deg=ms["max_climb_deg"], spacing=ms["spacing"],
                                     acceptance=ms["acceptance_radius"], max_first_distance=ms["max_first_distance"],
                                     reacquire_max=ms["reacquire_max"], home_rule=cfg["mavlink"]["home_item"],
@@ -160,6 +162,7 @@ class Service:
         self.armed, self.mode = False, HOLD
         self.mission_state = mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION
         self.peers: dict = {}
+        self.max_peers = m["max_peers"]
         self.t = 0.0  # vehicle (sim) time
         self.boot = clock()
         self.jitter = _Jitter()
@@ -182,8 +185,8 @@ class Service:
         return list(self.peers)
 
     def broadcast(self, msg) -> None:
-        for p in self._peers():
-            self.link.send(msg, p)
+        if self.peers:
+            self.link.send_many(msg, self._peers())  # packed once for every station
 
     def status(self, severity: int, text: str) -> None:
         logs.event("statustext", logging.WARNING if severity <= mav.MAV_SEVERITY_WARNING else logging.INFO, text=text)
@@ -254,13 +257,20 @@ class Service:
         name = msg.get_type()
         if name == "HEARTBEAT":
             if msg.type != mav.MAV_TYPE_SUBMARINE or msg.get_srcSystem() != self.sysid:
+                if peer not in self.peers and len(self.peers) >= self.max_peers:
+                    del self.peers[min(self.peers, key=self.peers.get)]  # evict the stalest station
                 self.peers[peer] = now
             return
         if name.startswith("MISSION_"):
             self._apply(self.protocol.receive(msg, peer, now), peer)
         elif name in ("COMMAND_LONG", "COMMAND_INT"):
-            if msg.target_system in (0, self.sysid):
-                self._command(msg, peer)
+            if msg.target_system in (0, self.sysid) and msg.target_component in (0, self.compid):
+                try:
+                    self._command(msg, peer)
+                except Exception as e:  # every command gets an answer, whatever its parameters
+                    logs.event("command_error", logging.ERROR, command=msg.command, error=repr(e))
+                    self.status(mav.MAV_SEVERITY_WARNING, f"command {msg.command} failed: {e}")
+                    self._ack(peer, msg, mav.MAV_RESULT_FAILED)
         elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             if msg.target_system in (0, self.sysid):
                 self._params(msg, peer)
@@ -278,6 +288,13 @@ class Service:
             p += [msg.param5, msg.param6, msg.param7]
         R = mav
         if c == R.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] not in (0.0, 1.0):
+                self.status(R.MAV_SEVERITY_WARNING, f"arm/disarm refused: param1 {p[0]:g} (1 arms, 0 disarms)")
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            if p[0] == 0 and self.mode == AUTO and self.executor.running and p[1] != 21196:
+                self.status(R.MAV_SEVERITY_WARNING, "disarm refused while a mission runs (HOLD first, "
+                            "or param2 = 21196 to force)")
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
             if p[0] == 1:
                 self.armed = True
                 self.status(R.MAV_SEVERITY_INFO, "armed")
@@ -287,8 +304,13 @@ class Service:
                     self._hold()
                 self.status(R.MAV_SEVERITY_INFO, "disarmed")
             return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
+        if any(v != v for v in p[:2]) and c != R.MAV_CMD_DO_CHANGE_SPEED:  # NaN where a number is needed
+            self.status(R.MAV_SEVERITY_WARNING, f"command {c} refused: NaN parameter")
+            return self._ack(peer, msg, R.MAV_RESULT_DENIED)
         if c == R.MAV_CMD_MISSION_START:
-            first = int(p[0]) if p[0] and p[0] > 0 else 0
+            if not (math.isfinite(p[0]) and 0 <= p[0] < 65536):
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            first = int(p[0])
             return self._ack(peer, msg, self._auto(first))
         if c == R.MAV_CMD_DO_SET_MODE:
             if not (math.isfinite(p[0]) and math.isfinite(p[1])) or not int(p[0]) & R.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED \
@@ -306,7 +328,11 @@ class Service:
             self.status(R.MAV_SEVERITY_INFO, f"mode {MODE_NAMES[mode]}")
             return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
         if c in (R.MAV_CMD_REQUEST_MESSAGE, R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, R.MAV_CMD_GET_HOME_POSITION):
-            want = {R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: 148, R.MAV_CMD_GET_HOME_POSITION: 242}.get(c, int(p[0]))
+            want = {R.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: 148, R.MAV_CMD_GET_HOME_POSITION: 242}.get(c)
+            if want is None:
+                if not (math.isfinite(p[0]) and 0 <= p[0] < 1 << 24):
+                    return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+                want = int(p[0])
             m = self._requested(want)
             if m is None:
                 return self._ack(peer, msg, R.MAV_RESULT_DENIED)
@@ -317,11 +343,17 @@ class Service:
                 self.status(R.MAV_SEVERITY_WARNING, "home change refused while a mission runs")
                 return self._ack(peer, msg, R.MAV_RESULT_DENIED)
             try:
+                eta, _ = self.backend.read_state()
                 if p[0] == 1:
-                    eta, _ = self.backend.read_state()
-                    self.home = Home(*ned_to_geodetic(self.home, *eta[:3]))
+                    new = Home(*ned_to_geodetic(self.home, *eta[:3]))
+                elif p[4] == 0 and p[5] == 0:
+                    raise ValueError("latitude and longitude 0, 0 (send param1 = 1 for the current position)")
                 else:
-                    self.home = Home(p[4], p[5], p[6])
+                    new = Home(p[4], p[5], p[6])
+                # home moves the frame, not the vehicle: its position in the new frame
+                shift = np.array(geodetic_to_ned(new, *ned_to_geodetic(self.home, *eta[:3]))) - eta[:3]
+                self.backend.shift_origin(shift)
+                self.home = new
             except ValueError as e:
                 self.status(R.MAV_SEVERITY_WARNING, f"home refused: {e}")
                 return self._ack(peer, msg, R.MAV_RESULT_DENIED)
@@ -343,11 +375,15 @@ class Service:
             self.executor.set_speed(float(sp))
             return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
         if c == R.MAV_CMD_SET_MESSAGE_INTERVAL:
-            key = _STREAM_BY_ID.get(int(p[0]))
-            if key is None:
-                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
+            key = _STREAM_BY_ID.get(int(p[0])) if math.isfinite(p[0]) and 0 <= p[0] < 1 << 24 else None
             us = p[1]
+            # MAVLink: -1 disables, 0 restores the default, else the interval in us; HEARTBEAT is not negotiable
+            if key is None or key == "heartbeat" or not (us in (-1.0, 0.0) or MIN_INTERVAL_US <= us <= MAX_INTERVAL_US):
+                self.status(R.MAV_SEVERITY_WARNING, f"message interval refused: id {p[0]:g}, {us:g} us "
+                            f"(-1 off, 0 default, {MIN_INTERVAL_US:g}..{MAX_INTERVAL_US:g} us; not HEARTBEAT)")
+                return self._ack(peer, msg, R.MAV_RESULT_DENIED)
             self.rates[key] = 0.0 if us < 0 else (self.cfg["telemetry"][key] if us == 0 else 1e6 / us)
+            self._next_tm.pop(key, None)  # the new interval starts now
             return self._ack(peer, msg, R.MAV_RESULT_ACCEPTED)
         return self._ack(peer, msg, R.MAV_RESULT_UNSUPPORTED)
 

@@ -7,7 +7,8 @@ Sections and keys (defaults in ``DEFAULTS``):
             local_int_scale (x/y scale of MAV_FRAME_LOCAL_NED in MISSION_ITEM_INT),
             tlog (path of a telemetry log, "" = none), home_item ("auto": item 0 in
             MAV_FRAME_GLOBAL in front of relative-frame items is ArduPilot's home item,
-            stored but never flown; "yes" / "no" force it)
+            stored but never flown; "yes" / "no" force it), max_peers (ground stations
+            served telemetry at once; the stalest is dropped for a new one)
 [telemetry] rate of each stream in Hz (0 = off)
 [control]   rate_hz (default: the sampled-data check's admissible default, 50),
             window (way-points per planning window), planner ("bspline"|"quintic"),
@@ -16,7 +17,8 @@ Sections and keys (defaults in ``DEFAULTS``):
             sampled-data check requires it at rate_hz; or 3 explicit gains, which
             the service refuses to run if the check rejects them),
             disturbance_bound (N, N m per DOF, for the projection)
-[mission]   turn_radius ("auto": derived from the preset at control.speed, or metres),
+[mission]   turn_radius ("auto": derived from the preset at control.speed and sized for
+            design_current (m/s, the strongest current expected), or metres),
             max_climb_deg (flight-path angle limit), spacing (m between shaped samples),
             acceptance_radius (m, for items with param2 = 0), max_first_distance (m; a
             mission whose first way-point is farther is refused at start), reacquire_max
@@ -45,14 +47,14 @@ __all__ = ["DEFAULTS", "ConfigError", "load_config", "parse_override"]
 
 DEFAULTS: dict = {
     "mavlink": {"listen": "0.0.0.0:14550", "sysid": 1, "compid": 1, "max_items": 1000, "local_int_scale": 1e4,
-                "tlog": "", "home_item": "auto"},
+                "tlog": "", "home_item": "auto", "max_peers": 16},
     "telemetry": {"heartbeat": 1.0, "sys_status": 1.0, "attitude": 10.0, "local_position_ned": 5.0,
                   "global_position_int": 5.0, "vfr_hud": 2.0, "nav_controller_output": 2.0, "mission_current": 1.0,
                   "servo_output_raw": 5.0, "named_value_float": 2.0},
     "control": {"rate_hz": 50.0, "window": 7, "planner": "bspline", "speed": 0.6344, "delta": 0.22, "k1": 0.1,
                 "c_u": 1.0, "k2": [0.1, 0.1, 0.1], "k3": "auto",
                 "disturbance_bound": [1.0, 1.0, 2.0, 0.0, 0.0, 1.0]},
-    "mission": {"turn_radius": "auto", "max_climb_deg": 25.0, "spacing": 3.0, "acceptance_radius": 2.0,
+    "mission": {"turn_radius": "auto", "design_current": 0.3, "max_climb_deg": 25.0, "spacing": 3.0, "acceptance_radius": 2.0,
                 "max_first_distance": 1000.0, "reacquire_max": 3},
     "vehicle": {"preset": "torpedo-2.3m"},
     "home": {"lat": 47.3977, "lon": 8.5456, "alt": 0.0},
@@ -164,8 +166,8 @@ def _validate(c: dict) -> None:
         raise ConfigError(f"mission.max_climb_deg must be in (0, 90), got {m['max_climb_deg']}")
     for key in ("spacing", "max_first_distance"):
         pos(f"mission.{key}", m[key])
-    if not (m["acceptance_radius"] >= 0 and m["reacquire_max"] >= 0):
-        raise ConfigError("mission.acceptance_radius and mission.reacquire_max must be >= 0")
+    if not (m["acceptance_radius"] >= 0 and m["reacquire_max"] >= 0 and 0 <= m["design_current"] < 5):
+        raise ConfigError("mission.acceptance_radius, reacquire_max must be >= 0, design_current in [0, 5) m/s")
     if c["mavlink"]["home_item"] not in ("auto", "yes", "no"):
         raise ConfigError("mavlink.home_item must be 'auto', 'yes' or 'no'")
     if c["sitl"]["speedup"] < 0:
@@ -175,6 +177,8 @@ def _validate(c: dict) -> None:
     for k, v in c["telemetry"].items():
         if v < 0:
             raise ConfigError(f"telemetry.{k} must be >= 0")
+    if not 1 <= c["mavlink"]["max_peers"] <= 1024:
+        raise ConfigError("mavlink.max_peers must be 1..1024")
     if not 1 <= c["mavlink"]["sysid"] <= 255:
         raise ConfigError("mavlink.sysid must be 1..255")
     host, _, port = c["mavlink"]["listen"].rpartition(":")

@@ -42,15 +42,9 @@ import numpy as np
 from ..control import BacksteppingController, PlannedPath, UnderactuatedGains
 from ..control.backstepping import AdaptiveState
 from ..planner.feeder import SampleFeeder
-try:
-    from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target, shape
-except ImportError:  # TEMPORARY while planner/shaping.py is being written
-    MissionShaper = Pose = ShapeLimits = Target = shape = None
-
-    class ShapingError(ValueError):
-        pass
+from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target
 from .flightplan import FlightPlan, Leg, build_plan
-from .mission import MissionError, MissionItem
+from .mission import NAV_COMMANDS, MissionError, MissionItem
 
 __all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "Reacquired", "MissionLimits",
            "extends", "u0_for_speed"]
@@ -153,20 +147,12 @@ class Executor:
                           max_speed=L.max_speed)
 
     def check(self, items, home) -> None:
-        """The whole mission at upload: legs build and shape (MissionError with the reason otherwise)."""
-        if not items:
-            return
-        try:
-            fp = self.plan(items, home)
-        except MissionError as e:
-            if e.code == 30 and "no navigation item" in str(e):  # DO-only missions are stored, refused at start
-                return
-            raise
-        targets = [_target(replace(leg, orbit_turns=min(leg.orbit_turns, 1.0)), k) for k, leg in enumerate(fp.legs)]
-        try:
-            shape(targets, self.limits.shape_limits)
-        except ShapingError as e:
-            raise MissionError(1, f"mission cannot be shaped into a flyable path: {e}") from None
+        """The whole item sequence at upload (DO_JUMP targets, speeds against the vehicle's limit, the
+        expansion bound): MissionError with the code and reason. Every leg that builds has a flyable
+        shape, so the geometry itself is not refused; a mission without navigation items is stored
+        and refused at start."""
+        if any(it.command in NAV_COMMANDS for it in items):
+            self.plan(items, home)
 
     # -- start / stop ---------------------------------------------------------
     def start(self, items, home, t: float, eta, first_seq: int = 0) -> None:
@@ -195,10 +181,9 @@ class Executor:
         psi = float(eta[5])
         start = eta[:3] + START_AHEAD * np.array([math.cos(psi), math.sin(psi), 0.0])
         shaper = MissionShaper(self.limits.shape_limits, Pose(tuple(start), psi))
-        for j in range(k, len(self.legs)):
-            shaper.push(_target(self.legs[j], j))
+        targets = [_target(self.legs[j], j) for j in range(k, len(self.legs))]
         try:
-            self.feeder = SampleFeeder(shaper, self.kind, self.window)
+            self.feeder = SampleFeeder(shaper, targets, self.kind, self.window)
         except (ValueError, ShapingError) as e:
             raise ExecutionError(f"cannot plan the mission: {e}") from e
         self.ref = PlannedPath(self.feeder.path)

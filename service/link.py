@@ -97,6 +97,18 @@ class UdpLink:
         if self.tlog:
             self.tlog.write(data)
 
+    def send_many(self, msg, peers) -> None:
+        """One message to several stations, packed once."""
+        data = msg.pack(self.enc)
+        for peer in peers:
+            try:
+                self.sock.sendto(data, peer)
+                self.tx += 1
+            except OSError:
+                self.bad += 1
+        if self.tlog:
+            self.tlog.write(data)
+
     def close(self) -> None:
         self.sock.close()
         if self.tlog:

@@ -26,9 +26,12 @@ class SitlBackend:
         dist = None
         if disturbance == "u-on":
             dist = u_on_disturbance()
-        self.seed = seed
         x, y, z, psi = start
-        self.sim = Simulator(self.params, integrator, dist, current, eta0=[x, y, z, 0.0, 0.0, psi])
+        # the vehicle starts at rest in the water, i.e. drifting with the current (nu is over ground)
+        c, s = math.cos(psi), math.sin(psi)
+        cn, ce, cd = (float(v) for v in current)
+        nu0 = [c * cn + s * ce, -s * cn + c * ce, cd, 0.0, 0.0, 0.0]
+        self.sim = Simulator(self.params, integrator, dist, current, eta0=[x, y, z, 0.0, 0.0, psi], nu0=nu0)
         self.plant_step = plant_step
         self.last = self.alloc.allocate(np.zeros(6))
 
@@ -42,6 +45,12 @@ class SitlBackend:
     def apply(self, tau):
         self.last = self.alloc.allocate(np.asarray(tau, float))
         return self.last
+
+    def shift_origin(self, shift) -> None:
+        """The local frame's origin moved: the same vehicle at ``eta[:3] + shift``."""
+        eta = self.sim.eta
+        eta[:3] += np.asarray(shift, float)
+        self.sim.reset(eta, self.sim.nu, self.sim.t)
 
     def advance(self, dt: float) -> None:
         n = max(1, math.ceil(dt / self.plant_step - 1e-9))

@@ -11,6 +11,14 @@ actuator limits, so another preset gets its own figures:
   vehicle side-slips with v. The controller keeps the path only while the
   side-slip angle stays moderate; with beta_max = 12 deg (|v| = U tan beta_max)
   R_min = m1 U^2 / (d2 |v| + d_v v^2), never below two vehicle lengths.
+* **In a current** c the path is fixed to the ground while the vehicle turns in
+  the water: where the current follows, the ground speed is U + c and the same
+  ground curvature needs (U + c)^2 / U^2 times the water-relative curvature. The
+  radius is sized for ``mission.design_current`` (default 0.3 m/s, an ordinary
+  tidal current): R = R_min,water ((U + c) / U)^2. Measured: the 60 x 10 m
+  lawnmower and random 3-D sets in 0.3 m/s from four directions with the U-ON
+  disturbances complete with R = 13 m at U = 0.63 m/s and fault repeatedly with
+  the still-water 6 m.
 """
 
 from __future__ import annotations
@@ -33,8 +41,9 @@ def max_speed(params) -> float:
     return (-b + math.sqrt(b * b + 4 * a * T)) / (2 * a) if a > 0 else T / b
 
 
-def turn_radius(params, speed: float) -> float:
+def turn_radius(params, speed: float, current: float = 0.0) -> float:
     L = params.lumped()
     v = speed * math.tan(math.radians(BETA_MAX_DEG))
     side = L["d2"] * v + L["d_v"] * v * v
-    return max(L["m1"] * speed * speed / side, 2.0 * params.length)
+    still = max(L["m1"] * speed * speed / side, 2.0 * params.length)
+    return still * ((speed + current) / speed) ** 2

@@ -1,0 +1,103 @@
+"""Acceptance: the missions people upload, flown end to end over real UDP in lockstep.
+
+Each case starts the real service (SITL, `--speedup 0`) with the vehicle at the
+origin heading north, uploads the pattern with pymavlink as the ground station
+(with and without ArduPilot's home item 0), arms, starts and follows the
+mission: every item must be reached in order, the mission must complete with
+no controller fault and no HOLD. The whole matrix with its figures is
+tests/bench/missions.py.
+
+Reach tolerance: a fly-by arc passes within the acceptance radius (2 m by
+default) of its way-point by construction; the controller keeps the vehicle
+within d_e ~ delta = 0.22 m of the virtual target and the U-ON scenarios
+measure its distance to the path at <= 0.33 m, so a reach is checked against
+acceptance + 0.6 m.
+"""
+
+import math
+from pathlib import Path
+
+import pytest
+from mission_patterns import PATTERNS, START, fly, mission_items
+from service_helpers import ServiceProcess
+from test_flightplan import wpl_items
+
+ACCEPT = 2.0
+TOL = 0.6
+SPEED = 0.6344
+ARDUSUB = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ardusub"
+
+CASES = [
+    ("lawnmower-60x10", True, None),
+    ("lawnmower-30x5", False, None),
+    ("box-depth-steps", True, None),
+    ("zigzag-150", False, None),
+    ("zigzag-170", True, None),
+    ("yoyo", False, None),
+    ("steep-dive", False, None),
+    ("random-3d-a", True, None),
+    ("out-and-back", False, None),
+    ("single", True, None),
+    ("lawnmower-60x10", False, (0.0, 0.3, 0.0)),  # across the legs, with the U-ON disturbances
+    ("random-3d-b", False, (-0.3, 0.0, 0.0)),
+]
+
+
+def _service(tmp_path, current=None, start=START):
+    extra = ["--set", f"sitl.start=[{','.join(map(str, start))}]"]
+    if current is not None:
+        extra += ["--set", f"sitl.current=[{','.join(map(str, current))}]", "--disturbance", "u-on"]
+    return ServiceProcess(tmp_path, *extra, speedup=0)
+
+
+@pytest.mark.parametrize("name,with_home,current", CASES,
+                         ids=[f"{n}{'-home' if h else ''}{'-current' if c else ''}" for n, h, c in CASES])
+def test_pattern_flies(tmp_path, name, with_home, current):
+    pts = PATTERNS[name]()
+    s = _service(tmp_path, current)
+    try:
+        g = s.gcs()
+        items = mission_items(pts, with_home)
+        f = fly(g, items, pts, START, SPEED, timeout=240.0, name=name)
+    finally:
+        s.stop()
+    assert not f.faults, (f.faults, s.output()[-3000:])
+    assert f.complete and f.in_order, (f.reached, f.expected, f.texts[-5:])
+    assert f.worst_reach <= ACCEPT + TOL, f.reach_distance
+    assert "holding" not in " ".join(t for t in f.texts if "complete" not in t)
+
+
+def test_ardusub_autotest_mission_flies_and_surfaces(tmp_path):
+    """ArduPilot's own dive mission as MAVProxy's `wp load` sends it (home row included), with the
+    SITL home at its first way-point: NAV_LOITER_TURNS climbs on a 50 m helix, NAV_LAND surfaces."""
+    items = wpl_items(ARDUSUB / "sub_mission_short.txt")
+    lat, lon = items[1].x, items[1].y
+    s = ServiceProcess(tmp_path, "--set", f"home.lat={lat}", "--set", f"home.lon={lon}",
+                       "--set", "sitl.start=[-5.0,0.0,45.0,0.0]", speedup=0)
+    try:
+        g = s.gcs()
+        f = fly(g, items, [(math.nan,) * 3] * 5, (0, 0, 0), SPEED, timeout=300.0, name="sub_mission_short")
+        depth = None
+        m = g.recv("GLOBAL_POSITION_INT", 5.0)
+        if m is not None:
+            depth = -m.relative_alt / 1000.0
+    finally:
+        s.stop()
+    assert not f.faults, f.faults
+    assert f.complete and f.reached == [1, 2, 3, 4, 5], (f.reached, f.texts[-5:])
+    assert depth is not None and depth < 1.0  # on the surface (the climb ends at depth 0)
+
+
+def test_wrong_home_is_refused_at_start(tmp_path):
+    """The same mission with the vehicle's home left in Zurich: the first way-point is ~9,500 km
+    away, so MISSION_START is refused with the reason (PX4's MIS_DIST_1WP rule)."""
+    items = wpl_items(ARDUSUB / "sub_mission_short.txt")
+    s = ServiceProcess(tmp_path, speedup=0)
+    try:
+        g = s.gcs()
+        g.upload(items)
+        assert g.arm() == 0
+        assert g.mission_start() != 0
+        assert g.said("mission.max_first_distance", 3.0)
+    finally:
+        s.stop()
