@@ -34,7 +34,7 @@ from .mission import MissionItem, validate_item
 __all__ = ["MissionStore", "StoreError"]
 
 _FIELDS = [f.name for f in fields(MissionItem)]
-_INT_FIELDS = ("seq", "frame", "command", "current", "autocontinue")
+_INT_FIELDS = {"seq": 65535, "frame": 255, "command": 65535, "current": 255, "autocontinue": 255}  # MAVLink widths
 _NONFINITE = {"inf": math.inf, "-inf": -math.inf}
 
 
@@ -68,8 +68,8 @@ def _item(d, k: int) -> MissionItem:
     for f in _FIELDS:
         v = d[f]
         if f in _INT_FIELDS:
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ValueError(f"item {k}: {f} is {v!r}, not an integer")
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= _INT_FIELDS[f]:
+                raise ValueError(f"item {k}: {f} is {v!r}, not an integer in 0..{_INT_FIELDS[f]}")
             vals[f] = v
         else:
             vals[f] = _number(v, f"item {k}: {f}")

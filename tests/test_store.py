@@ -44,7 +44,9 @@ def test_parent_path_that_is_a_regular_file_is_a_store_error(tmp_path, parent):
     '{"version": 1, "items": [1, 2]}', '{"version": 1, "items": [{"seq": 0}]}',
     '{"version": 1, "items": [], "home": [1, 2, 3]}', '{"version": 1, "items": [], "home": {"lat": "x"}}',
     '{"version": 1, "items": [], "home": {"lat": 95, "lon": 0, "alt": 0}}',
-    '{"version": 2, "items": []}', "[" * 100000, b"\xff\xfe garbage",
+    '{"version": 2, "items": []}', '{"version": 1, "items": [{"seq": 0, "frame": 3, "command": 16, "param1": 0, '
+    '"param2": 0, "param3": 0, "param4": 0, "x": 47, "y": 8, "z": -1, "current": 300, "autocontinue": 1}]}',
+    "[" * 100000, b"\xff\xfe garbage",
 ])
 def test_any_wrong_content_is_moved_aside_and_reported(tmp_path, content):
     f = tmp_path / "m.json"
