@@ -258,6 +258,11 @@ class MissionProtocol:
         return None
 
     @property
+    def storing(self) -> bool:
+        """A StoreMission is waiting for ``commit_result`` (the file will soon hold other items)."""
+        return any(s.state == STORING for s in self.stations.values())
+
+    @property
     def busy(self) -> bool:
         return any(s.state != IDLE for s in self.stations.values())
 

@@ -351,7 +351,7 @@ def test_two_phase_commit_acks_only_after_the_write_and_not_twice_before_it():
     out = deferred_upload(p, 2)
     store = [a for a in out if isinstance(a, StoreMission)]
     assert len(store) == 1 and len(store[0].items) == 2 and sends(out) == []  # no ACK yet
-    assert p.items == () and p.state(GCS) == "storing"
+    assert p.items == () and p.state(GCS) == "storing" and p.storing
     assert p.receive(W(item(1, 47.0001)), GCS, 0.1) == []  # repeated final item: not ACKed before the write
     out = p.commit_result(True, 0.2)
     assert acks(out) == [mav.MAV_MISSION_ACCEPTED] and sends(out)[0].get_type() == "MISSION_ACK"
