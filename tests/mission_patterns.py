@@ -92,6 +92,7 @@ PATTERNS = {
     "zigzag-150": lambda: zigzag(150),
     "zigzag-170": lambda: zigzag(170),
     "yoyo": yoyo,
+    "yoyo-short": lambda: yoyo(60.0, 3),
     "steep-dive": steep_dive,
     "random-3d-a": lambda: random_3d(12, 1),
     "random-3d-b": lambda: random_3d(12, 2),

@@ -27,19 +27,16 @@ TOL = 0.6
 SPEED = 0.6344
 ARDUSUB = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ardusub"
 
-CASES = [
-    ("lawnmower-60x10", True, None),
-    ("lawnmower-30x5", False, None),
+CASES = [  # the whole matrix (every pattern with and without the home item, currents from 4 sides): bench/missions.py
+    ("lawnmower-30x5", False, None),  # legs 5 m apart: closer than 2 R_min, bulb turns
     ("box-depth-steps", True, None),
-    ("zigzag-150", False, None),
     ("zigzag-170", True, None),
-    ("yoyo", False, None),
+    ("yoyo-short", False, None),
     ("steep-dive", False, None),
     ("random-3d-a", True, None),
     ("out-and-back", False, None),
     ("single", True, None),
     ("lawnmower-60x10", False, (0.0, 0.3, 0.0)),  # across the legs, with the U-ON disturbances
-    ("random-3d-b", False, (-0.3, 0.0, 0.0)),
 ]
 
 
