@@ -4,6 +4,7 @@ import math
 import random
 import socket
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from auvmission.service.gcs import GroundStation, UploadFailed, items_from_ned
 from auvmission.service.mission import MissionItem
 
 from service_helpers import ServiceProcess, free_udp_port
+from test_flightplan import wpl_items
 
 HOME = Home(47.3977, 8.5456, 0.0)  # the service's default home
 
@@ -71,7 +73,7 @@ def test_thousand_item_upload(svc):
     (MissionItem(0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT, x=47.0, y=181.0, z=-2), "INVALID_PARAM6_Y"),
     (MissionItem(0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT, x=47.0, y=8.5, z=3.0), "INVALID_PARAM7"),
     (MissionItem(0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT, x=47.0, y=8.5, z=math.nan), "INVALID_PARAM7"),
-    (MissionItem(0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_LAND, x=47.0, y=8.5, z=-1), "UNSUPPORTED"),
+    (MissionItem(0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_DO_SET_SERVO, x=47.0, y=8.5, z=-1), "UNSUPPORTED"),
     (MissionItem(0, mav.MAV_FRAME_BODY_FRD, mav.MAV_CMD_NAV_WAYPOINT, x=1.0, y=1.0, z=1), "UNSUPPORTED_FRAME"),
 ])
 def test_every_error_code_keeps_the_previous_mission(svc, bad, code):
@@ -251,7 +253,9 @@ def test_end_to_end_table_7_1_lockstep(tmp_path):
     s = ServiceProcess(tmp_path, "--disturbance", "u-on", "--tlog", str(tlog), speedup=0)
     try:
         g = s.gcs()
-        items = items_from_ned(table_7_1(), HOME)
+        # deploy/missions/table-7.1.waypoints as MAVProxy's `wp load` sends it: its home row is item 0
+        items = wpl_items(Path(__file__).resolve().parents[1] / "deploy" / "missions" / "table-7.1.waypoints")
+        assert len(items) == 77 and items[0].frame == mav.MAV_FRAME_GLOBAL
         g.upload(items)
         assert g.arm() == mav.MAV_RESULT_ACCEPTED and g.mission_start() == mav.MAV_RESULT_ACCEPTED
         reached, de, last_pos = [], [], None
@@ -268,10 +272,11 @@ def test_end_to_end_table_7_1_lockstep(tmp_path):
                 last_pos = m
             elif k == "MISSION_CURRENT" and m.mission_state == mav.MISSION_STATE_COMPLETE:
                 break
-        assert reached == list(range(76))
+        assert reached == list(range(1, 77))  # the home row is never flown
         x, y, _ = geodetic_to_ned(HOME, last_pos.lat * 1e-7, last_pos.lon * 1e-7, 0.0)
         depth = -last_pos.relative_alt / 1000
-        assert np.linalg.norm(np.array([x, y, depth]) - table_7_1()[-1]) < 1.0
+        # complete once inside the last item's acceptance radius (2 m by default), then coasting in HOLD
+        assert np.linalg.norm(np.array([x, y, depth]) - table_7_1()[-1]) < 2.0 + 0.3
         de = np.array(de)
         after = de[de[:, 0] > de[0, 0] + 60, 1]  # 60 s after the mission started (vehicle time)
         assert after.size > 10 and after.max() < 0.30  # U-ON band [0.18, 0.26] plus the 50 Hz loop's margin
