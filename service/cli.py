@@ -224,6 +224,7 @@ def _service_config(args, sitl: bool):
 def cmd_serve(args, sitl: bool = False) -> int:
     import signal
 
+    from ..vehicle_sim import ParameterError, load_preset
     from .app import GainError, Service
     from .config import ConfigError
     from .link import UdpLink
@@ -238,8 +239,13 @@ def cmd_serve(args, sitl: bool = False) -> int:
     logs.setup(args.log_level or cfg["log"]["level"])
     s = cfg["sitl"]
     try:
-        backend = SitlBackend(cfg["vehicle"]["preset"], s["integrator"], s["plant_step"], s["disturbance"],
-                              s["current"], s["start"], s["seed"])
+        params = load_preset(cfg["vehicle"]["preset"])
+        params.lumped()  # the controller's nominal model: a preset it cannot serve is refused here
+    except (ParameterError, OSError, ValueError) as e:
+        print(f"auvmission: refusing to start: vehicle.preset {cfg['vehicle']['preset']!r}: {e}", file=sys.stderr)
+        return 2
+    try:
+        backend = SitlBackend(params, s["integrator"], s["plant_step"], s["disturbance"], s["current"], s["start"])
         if cfg["mavlink"]["tlog"]:
             FsPath(cfg["mavlink"]["tlog"]).parent.mkdir(parents=True, exist_ok=True)
         link = UdpLink(cfg["mavlink"]["listen"], cfg["mavlink"]["sysid"], cfg["mavlink"]["compid"],

@@ -41,13 +41,14 @@ import numpy as np
 
 from ..control import BacksteppingController, PlannedPath, UnderactuatedGains
 from ..control.backstepping import AdaptiveState
+from ..control.gains import u0_for_speed
 from ..planner.feeder import SampleFeeder
 from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target
 from .flightplan import FlightPlan, Leg, build_plan
 from .mission import NAV_COMMANDS, MissionError, MissionItem
 
 __all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "Reacquired", "MissionLimits",
-           "extends", "u0_for_speed"]
+           "extends"]
 
 START_AHEAD = 2.0  # m
 LEVEL_PITCH = math.radians(30.0)
@@ -97,11 +98,6 @@ class MissionLimits:
     @property
     def shape_limits(self) -> ShapeLimits:
         return ShapeLimits(turn_radius=self.turn_radius, max_climb_deg=self.max_climb_deg, spacing=self.spacing)
-
-
-def u0_for_speed(speed: float, gains: UnderactuatedGains) -> float:
-    """u0* of (5.170) that makes the vehicle hold ``speed`` in steady state (d_e = delta)."""
-    return speed * math.exp(gains.speed.u3 * gains.delta)
 
 
 def _same(a: MissionItem, b: MissionItem) -> bool:

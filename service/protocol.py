@@ -443,9 +443,11 @@ class MissionProtocol:
         return [self._ack(s.peer, s.sysid, s.compid, mav.MAV_MISSION_ACCEPTED, mission_type, opaque),
                 MissionCommitted(items, opaque, partial), Status(mav.MAV_SEVERITY_INFO, text)]
 
-    def commit_result(self, ok: bool, now: float | None = None, reason: str = "") -> list:
+    def commit_result(self, ok: bool, now: float | None = None, reason: str = "",
+                      code: int = mav.MAV_MISSION_ERROR) -> list:
         """(deferred_commit) The store write of the last StoreMission finished: ``ok`` or failed
-        (``reason`` for the ground station's STATUSTEXT). Returns the actions to carry out now."""
+        (``reason`` for the ground station's STATUSTEXT; ``code`` the MAV_MISSION_RESULT to answer,
+        e.g. the whole-mission check's refusal). Returns the actions to carry out now."""
         s = next((x for x in self.stations.values() if x.state == STORING), None)
         if s is None:
             return []
@@ -454,10 +456,11 @@ class MissionProtocol:
         s.reset(IDLE)
         if not ok:
             if last_seq is not None:
-                self._remember(s, mav.MAV_MISSION_ERROR, last_seq, 0, now)
+                self._remember(s, code, last_seq, 0, now)
             why = f": {reason}" if reason else ""
-            return [self._ack(s.peer, s.sysid, s.compid, mav.MAV_MISSION_ERROR, mission_type),
-                    Status(mav.MAV_SEVERITY_ERROR, f"mission NOT stored{why}; previous mission kept")]
+            what = "NOT stored" if code == mav.MAV_MISSION_ERROR else "rejected"
+            return [self._ack(s.peer, s.sysid, s.compid, code, mission_type),
+                    Status(mav.MAV_SEVERITY_ERROR, f"mission {what}{why}; previous mission kept")]
         self.items, self.opaque_id = items, opaque
         if last_seq is not None:
             self._remember(s, mav.MAV_MISSION_ACCEPTED, last_seq, opaque, now)

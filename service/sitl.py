@@ -1,9 +1,10 @@
-"""In-process software-in-the-loop backend: the vehicle_sim model behind actuators.
+"""In-process software-in-the-loop backend: the vehicle_sim model behind the actuators.
 
-Backend interface (kept small so the Zenoh backends can follow): ``read_state()``
--> (eta, nu), ``apply(tau)`` -> the allocation result (saturated commands and
-the generalised force actually applied), ``advance(dt)`` integrates the plant
-(SITL only; a real vehicle's time just passes).
+Implements ``backend.Backend``: ``read()`` gives the simulator's state (exact,
+or through a navigation model: rate, latency, noise, fix jumps), ``apply()``
+holds the tick's command (the achieved tau of the service's allocation) and
+``advance(dt)`` integrates the plant with it. The vehicle starts at rest in the
+water, i.e. drifting with the current (nu is over ground).
 """
 
 from __future__ import annotations
@@ -12,39 +13,50 @@ import math
 
 import numpy as np
 
-from ..vehicle_sim import Allocation, Simulator, load_preset
+from ..vehicle_sim import Simulator
 from ..vehicle_sim.environment import u_on_disturbance
+from .backend import ActuatorCommand, NavState
 
 __all__ = ["SitlBackend"]
 
 
 class SitlBackend:
-    def __init__(self, preset: str = "torpedo-2.3m", integrator: str = "rk4", plant_step: float = 0.005,
-                 disturbance: str = "none", current=(0.0, 0.0, 0.0), start=(0.0, 0.0, 0.5, 0.0), seed: int = 0):
-        self.params = load_preset(preset)
-        self.alloc = Allocation.from_params(self.params)
-        dist = None
-        if disturbance == "u-on":
-            dist = u_on_disturbance()
+    def __init__(self, params, integrator: str = "rk4", plant_step: float = 0.005, disturbance: str = "none",
+                 current=(0.0, 0.0, 0.0), start=(0.0, 0.0, 0.5, 0.0), nav=None):
+        self.params = params
+        dist = u_on_disturbance() if disturbance == "u-on" else None
         x, y, z, psi = start
-        # the vehicle starts at rest in the water, i.e. drifting with the current (nu is over ground)
         c, s = math.cos(psi), math.sin(psi)
         cn, ce, cd = (float(v) for v in current)
         nu0 = [c * cn + s * ce, -s * cn + c * ce, cd, 0.0, 0.0, 0.0]
-        self.sim = Simulator(self.params, integrator, dist, current, eta0=[x, y, z, 0.0, 0.0, psi], nu0=nu0)
+        self.sim = Simulator(params, integrator, dist, current, eta0=[x, y, z, 0.0, 0.0, psi], nu0=nu0)
         self.plant_step = plant_step
-        self.last = self.alloc.allocate(np.zeros(6))
+        self.tau = (0.0,) * 6
+        self.nav = nav  # vehicle_sim.navigation.NavModel, or None for the exact state
+        self._last: NavState | None = None
 
-    @property
-    def time(self) -> float:
-        return self.sim.t
+    def read(self) -> NavState:
+        t, eta, nu = self.sim.t, self.sim.eta, self.sim.nu
+        if self.nav is None:
+            return NavState(t, eta, nu)
+        sample = self.nav.sample(t, eta, nu)
+        if sample is not None:
+            self._last = NavState(sample.t, np.asarray(sample.eta, float), np.asarray(sample.nu, float))
+        if self._last is None:
+            return NavState(t, eta, nu, 0.0, False)
+        return NavState(self._last.t, self._last.eta, self._last.nu, t - self._last.t, True)
 
-    def read_state(self):
+    def truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """The simulator's exact state (for metrics and tests; a real vehicle has none)."""
         return self.sim.eta, self.sim.nu
 
-    def apply(self, tau):
-        self.last = self.alloc.allocate(np.asarray(tau, float))
-        return self.last
+    def apply(self, command: ActuatorCommand) -> None:
+        self.tau = tuple(float(v) for v in command.tau)
+
+    def advance(self, dt: float) -> None:
+        n = max(1, math.ceil(dt / self.plant_step - 1e-9))
+        for _ in range(n):
+            self.sim.step(self.tau, dt / n)
 
     def shift_origin(self, shift) -> None:
         """The local frame's origin moved: the same vehicle at ``eta[:3] + shift``."""
@@ -52,8 +64,5 @@ class SitlBackend:
         eta[:3] += np.asarray(shift, float)
         self.sim.reset(eta, self.sim.nu, self.sim.t)
 
-    def advance(self, dt: float) -> None:
-        n = max(1, math.ceil(dt / self.plant_step - 1e-9))
-        tau = self.last.tau
-        for _ in range(n):
-            self.sim.step(tau, dt / n)
+    def close(self) -> None:
+        self.tau = (0.0,) * 6

@@ -45,8 +45,16 @@ def test_upload_download_clear_set_current_and_legacy(svc):
     items = mission(5)
     g.upload(items)
     same(g.download(), items)
-    legacy = g.download(legacy=True)
+    # a station that never used the _INT messages gets legacy MISSION_ITEMs; one that did gets MISSION_ITEM_INT
+    # even for a legacy MISSION_REQUEST (float32 degrees have ~1 m steps)
+    old = svc.gcs()
+    legacy = old.download(legacy=True)
     assert [m.get_type() for m in legacy] == ["MISSION_ITEM"] * 5 and legacy[2].x == pytest.approx(items[2].x, abs=1e-6)
+    g.mav.mission_request_list_send(1, 1, mav.MAV_MISSION_TYPE_MISSION)
+    assert g.recv("MISSION_COUNT", 2.0) is not None
+    g.mav.mission_request_send(1, 1, 0, mav.MAV_MISSION_TYPE_MISSION)
+    assert g.recv(["MISSION_ITEM", "MISSION_ITEM_INT"], 2.0).get_type() == "MISSION_ITEM_INT"
+    g.mav.mission_ack_send(1, 1, mav.MAV_MISSION_ACCEPTED, mav.MAV_MISSION_TYPE_MISSION)
     g.mav.mission_set_current_send(1, 1, 3)
     cur = g.recv("MISSION_CURRENT", 3.0, cond=lambda m: m.seq == 3)
     assert cur is not None and cur.total == 5
