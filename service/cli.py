@@ -295,7 +295,12 @@ def _nu0(text: str):
 
 
 def cmd_vehicle_sim(args) -> int:
-    """Open-loop replay of an actuator/tau time series, or a standard manoeuvre (vehicle_sim.replay)."""
+    """Open-loop replay of an actuator/tau time series, or a standard manoeuvre (vehicle_sim.replay);
+    with --zenoh the simulator as its own process behind Zenoh (service.zenoh.sim_process)."""
+    if args.zenoh:
+        from .zenoh.sim_process import run_from_args
+
+        return run_from_args(args)
     from ..vehicle_sim import ParameterError
     from ..vehicle_sim.replay import ReplayError, manoeuvre, replay
 
@@ -401,6 +406,14 @@ def build_parser() -> argparse.ArgumentParser:
     g = vs.add_mutually_exclusive_group(required=True)
     g.add_argument("--replay", metavar="INPUTS.csv", help="commanded time series to replay")
     g.add_argument("--manoeuvre", choices=["turning-circle", "zig-zag", "stern-step"], help="standard manoeuvre")
+    g.add_argument("--zenoh", action="store_true", help="run the simulator as its own process over Zenoh: "
+                   "subscribes ctl/actuator_cmd, publishes ctl/nav_state and sim/clock ([vehicle], [sitl] and "
+                   "[zenoh] of --config; --preset is not used)")
+    vs.add_argument("--config", help="with --zenoh: the service TOML")
+    vs.add_argument("--lockstep", action="store_true", help="with --zenoh: advance only on the command for the "
+                    "current step (sim/clock handshake); default real time with a command watchdog")
+    vs.add_argument("--nav", choices=profile_names(), help="with --zenoh: navigation profile (default zenoh.nav)")
+    vs.add_argument("--max-steps", type=int, help="with --zenoh: stop after this many steps")
     vs.add_argument("--preset", default="torpedo-2.3m", help="vehicle preset name or TOML path (default torpedo-2.3m)")
     vs.add_argument("--out", metavar="TRAJ.csv", help="trajectory output (with --replay)")
     vs.add_argument("--nu0", type=_nu0, help="initial body velocity u,v,w,p,q,r (write --nu0=-1,0,... for a "
