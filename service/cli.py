@@ -323,6 +323,25 @@ def cmd_vehicle_sim(args) -> int:
     return 0
 
 
+def cmd_keygen(args) -> int:
+    """Write a MAVLink 2 signing key (mode 0600) and print the passphrase ground stations take."""
+    from .link import SigningError, keygen
+
+    phrase = None
+    if args.passphrase_stdin:
+        phrase = sys.stdin.readline().rstrip("\r\n")
+    try:
+        phrase = keygen(args.out, phrase, force=args.force)
+    except (SigningError, OSError) as e:
+        print(f"auvmission keygen: {e}", file=sys.stderr)
+        return 2
+    print(phrase)
+    print(f"{args.out}: 32-byte key = SHA-256 of the passphrase above (mode 0600). Ground station: MAVProxy "
+          f"'signing key <passphrase>', QGroundControl MAVLink signing key field; the vehicle's config: "
+          f"mavlink.signing_key = \"{args.out}\"", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="auvmission",
@@ -420,6 +439,16 @@ def build_parser() -> argparse.ArgumentParser:
                     "leading minus; default rest)")
     vs.add_argument("--dt", type=_positive, help="RK4 step in s (default 0.01 replay, 0.02 manoeuvres)")
     vs.set_defaults(func=cmd_vehicle_sim)
+
+    kg = sub.add_parser("keygen", help="write a MAVLink 2 signing key and print its passphrase for ground stations",
+                        description="Write a 32-byte signing key (SHA-256 of a passphrase, as MAVProxy and "
+                        "QGroundControl derive it) to --out with mode 0600, atomically, and print the passphrase. "
+                        "Without --passphrase-stdin a random 43-character passphrase is made.")
+    kg.add_argument("--out", required=True, metavar="FILE", help="key file to write (e.g. /etc/auvmission/signing.key)")
+    kg.add_argument("--passphrase-stdin", action="store_true", help="derive the key from a passphrase read from "
+                    "stdin (one line, ASCII, no spaces) instead of a random one")
+    kg.add_argument("--force", action="store_true", help="replace an existing key file")
+    kg.set_defaults(func=cmd_keygen)
     return ap
 
 
