@@ -320,7 +320,8 @@ class ZenohSimBackend:
         c, lt = self.clock, self.rx.latest
         if c is None or c.step <= after or not c.lockstep:
             return False
-        return lt is not None and lt[0].step >= c.nav_step
+        # the clock of a step that delivered a nav_state follows it: wait for that sample too
+        return not c.nav or (lt is not None and lt[0].step >= c.step)
 
     def read(self) -> NavState:
         lt, c = self.rx.latest, self.clock
