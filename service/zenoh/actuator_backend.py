@@ -161,7 +161,7 @@ class ZenohActuatorBackend:
         try:
             self._pub = self.session.declare_publisher(
                 self.keys.actuator_cmd, encoding=encoding(ACTUATOR_CMD_TYPE),
-                congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=True)
+                congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=bool(c["express"]))
             self._sub = self.session.declare_subscriber(self.keys.nav_state, self.rx.on_sample)
             put = zenoh.SampleKind.PUT
 

@@ -14,6 +14,7 @@ multicast_scouting, gossip_scouting   off by default (loopback only, no UDP sock
 user, password     usrpwd identity for a router with access control ("" = none)
 root_ca            CA certificate for TLS links (tls/... endpoints; "" = none)
 connect_retry_ms   reconnect period (a restarted peer is found within it)
+express            hot-path publishers send at once (true); false batches (benchmark comparison only)
 state_timeout      s without a valid nav_state (or without the actuators' liveliness token)
                    before the state is invalid: the service zeroes thrust (failsafe)
 max_age            s: a nav_state older than this on arrival is rejected ("stale")
@@ -50,6 +51,7 @@ ZENOH_DEFAULTS: dict = {
     "password": "",
     "root_ca": "",
     "connect_retry_ms": 200,
+    "express": True,
     "state_timeout": 0.5,
     "max_age": 0.25,
     "require_actuators": True,

@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+
+import numpy as np
+from typing import NamedTuple
 
 
 __all__ = ["CDR_LE_HEADER", "PayloadError", "NavStateMsg", "ActuatorCmdMsg", "SimClockMsg", "MSG_DEFINITIONS",
@@ -143,9 +145,14 @@ def _check_frame(data, st: struct.Struct) -> tuple:
 
 
 def _finite(vals, what: str) -> None:
-    for v in vals:
-        if not math.isfinite(v):
-            raise PayloadError("nan", f"non-finite {what}")
+    # one C-level sum: NaN or inf anywhere makes it non-finite (so does an overflow beyond 1e308,
+    # which no field can legitimately reach)
+    if not math.isfinite(sum(vals)):
+        raise PayloadError("nan", f"non-finite {what}")
+
+
+def _floats(v):
+    return v.tolist() if isinstance(v, np.ndarray) else v
 
 
 # -- NavState -------------------------------------------------------------------------------
@@ -153,8 +160,7 @@ _NAV = struct.Struct("<4sHBBIQd6d6d")
 assert _NAV.size == 124
 
 
-@dataclass(frozen=True)
-class NavStateMsg:
+class NavStateMsg(NamedTuple):
     step: int
     stamp: float
     eta: tuple
@@ -168,7 +174,8 @@ _PI = math.pi + 1e-9
 
 
 def encode_nav_state(step: int, stamp: float, eta, nu, valid: bool = True, source: int = 0, flags: int = 0) -> bytes:
-    return _NAV.pack(CDR_LE_HEADER, SCHEMA_VERSION, 1 if valid else 0, source, flags, step, stamp, *eta, *nu)
+    return _NAV.pack(CDR_LE_HEADER, SCHEMA_VERSION, 1 if valid else 0, source, flags, step, stamp, *_floats(eta),
+                     *_floats(nu))
 
 
 def decode_nav_state(data) -> NavStateMsg:
@@ -188,8 +195,7 @@ _ACT = struct.Struct("<4sHBBIQdd6d8d8d")
 assert _ACT.size == 212
 
 
-@dataclass(frozen=True)
-class ActuatorCmdMsg:
+class ActuatorCmdMsg(NamedTuple):
     step: int
     stamp: float
     dt: float
@@ -201,7 +207,7 @@ class ActuatorCmdMsg:
 
 
 def _pad(v, n: int) -> list:
-    v = [float(x) for x in v]
+    v = v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
     if len(v) > n:
         raise ValueError(f"at most {n} actuators, got {len(v)}")
     return v + [0.0] * (n - len(v))
@@ -213,7 +219,7 @@ def encode_actuator_cmd(step: int, stamp: float, tau, normalised, command, mode:
     n = len(normalised)
     if not isinstance(saturated, int):
         saturated = sum(1 << i for i, s in enumerate(saturated) if s)
-    return _ACT.pack(CDR_LE_HEADER, SCHEMA_VERSION, mode, n, saturated, step, stamp, dt, *tau,
+    return _ACT.pack(CDR_LE_HEADER, SCHEMA_VERSION, mode, n, saturated, step, stamp, dt, *_floats(tau),
                      *_pad(normalised, MAX_ACTUATORS), *_pad(command, MAX_ACTUATORS))
 
 
@@ -238,8 +244,7 @@ _CLK = struct.Struct("<4sHBBIQddQ")
 assert _CLK.size == 44
 
 
-@dataclass(frozen=True)
-class SimClockMsg:
+class SimClockMsg(NamedTuple):
     step: int
     time: float
     dt: float

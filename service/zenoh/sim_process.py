@@ -161,7 +161,7 @@ class SimProcess:
         objs = []
         try:
             fast = dict(congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME,
-                        express=True)
+                        express=bool(self.z["express"]))
             pub_nav = session.declare_publisher(self.keys.nav_state, encoding=encoding(NAV_STATE_TYPE), **fast)
             pub_clk = session.declare_publisher(self.keys.clock, encoding=encoding(SIM_CLOCK_TYPE), **fast)
             objs += [pub_nav, pub_clk]
@@ -302,7 +302,7 @@ class ZenohSimBackend:
         try:
             self._pub = self.session.declare_publisher(
                 self.keys.actuator_cmd, encoding=encoding(ACTUATOR_CMD_TYPE),
-                congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=True)
+                congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=bool(c["express"]))
             self._sub = self.session.declare_subscriber(self.keys.nav_state, self.rx.on_sample)
             self._clk_sub = self.session.declare_subscriber(self.keys.clock, on_clock)
             self._alive_sub = self.session.liveliness().declare_subscriber(self.keys.alive("sim"), on_alive,
