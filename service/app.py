@@ -37,12 +37,14 @@ from .mission import MissionError
 from .protocol import MissionChanged, MissionProtocol, Send, SetCurrent, Status, StoreMission
 from .store import MissionStore, StoreError
 from .telemetry import Snapshot, Telemetry, global_position
-from .vehicle import max_speed, turn_radius
+from .navigation import Navigation
+from .vehicle import max_speed, tau_limits, turn_radius
 
 __all__ = ["Service", "build_gains", "GainError", "statustext_chunks", "MODE_NAMES"]
 
 PEER_TIMEOUT = 30.0
-REPEAT_TEXT_S = 1.0  # the same STATUSTEXT is sent at most once a second (refusal floods)
+REPEAT_TEXT_S = 1.0
+NAV_TIMEOUT = 0.5  # s without a valid navigation state before the failsafe (zero thrust until then)  # the same STATUSTEXT is sent at most once a second (refusal floods)
 
 
 def build_gains(cfg: dict, lumped: dict):
@@ -97,8 +99,15 @@ class Service:
             logs.event("store_problem", logging.ERROR, detail=problem)
         h = cfg["home"]
         home = home or Home(h["lat"], h["lon"], h["alt"])
+        nv = cfg["navigation"]
+        kind = nv["estimator"] if nv["estimator"] != "auto" else ("exact" if nv["profile"] == "ideal" else "predictor")
+        self.nav = Navigation(params, kind, self.period)
+        try:
+            limits = tau_limits(params)
+        except ValueError:
+            limits = None  # actuator models: the allocation bounds tau (and reports saturation)
         self.executor = Executor(lumped, self.gains, c["disturbance_bound"], c["window"], c["planner"], self.limits,
-                                 c["speed"])
+                                 c["speed"], limits, None if kind == "exact" else self.nav.config)
         self.executor.items, self.executor.home = items, home
         self.protocol = MissionProtocol(self.sysid, self.compid, items, m["max_items"], m["local_int_scale"],
                                         clear_guard=lambda: self.commander.clear_guard(), deferred_commit=True,
@@ -117,6 +126,7 @@ class Service:
         self.last_alloc = self.alloc.allocate(np.zeros(6))
         self.state = backend.read()
         self._backend_failed = False
+        self._nav_lost = None  # vehicle time since when no valid navigation state arrived
         self._text_id = 0
         self._texts: dict = {}  # text -> last time sent
         self.running = True
@@ -246,7 +256,7 @@ class Service:
                         ex.legs[ex.next_leg].ned if running and ex.next_leg < len(ex.legs) else None,
                         self.last_alloc.normalised, j,
                         min(1000, int(1000 * j["median_ms"] / 1e3 / self.period)) if self.realtime else 0,
-                        self.link.bad, ex.reacquisitions)
+                        self.link.bad, ex.reacquisitions, ex.saturated_ticks)
 
     def telemetry_tick(self, now: float) -> None:
         """Send every stream whose period has elapsed (to every registered ground station)."""
@@ -272,9 +282,19 @@ class Service:
             self.state = self.backend.read()
         except Exception as e:
             self._safe_state(f"backend read: {e}")
-        eta, nu = self.state.eta, self.state.nu
+        est = self.nav.update(self.t, self.state)
+        if est is not None:
+            self._nav_lost = None
+        shift, jump = self.nav.corrections()
+        if shift is not None or jump is not None:
+            self.executor.correct(shift, jump)
+        eta, nu = est if est is not None else (self.state.eta, self.state.nu)
         tau = np.zeros(6)
-        if cmd.flying and cmd.armed:
+        if est is None:  # no usable navigation state: no thrust; a failsafe once it lasts
+            self._nav_lost = self.t if self._nav_lost is None else self._nav_lost
+            if cmd.flying and self.t - self._nav_lost > NAV_TIMEOUT:
+                self._safe_state(f"no valid navigation state for {NAV_TIMEOUT:g} s")
+        elif cmd.flying and cmd.armed:
             try:
                 tau, events = self.executor.step(self.t, eta, nu, h)
             except Exception as e:  # nothing thrown inside a tick may end the process: safe state, report
@@ -288,6 +308,7 @@ class Service:
             k = self.executor.base_gains.fallback_rate_gain
             tau = np.array([0.0, 0.0, 0.0, -k * nu[3], -k * nu[4], -k * nu[5]])
         self.step_count += 1
+        self.nav.command(self.t, tau)
         try:
             self.last_alloc = self.alloc.allocate(tau)
             self.tau = self.last_alloc.tau

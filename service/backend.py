@@ -25,7 +25,8 @@ class NavState:
     t: the time the state refers to (s, vehicle clock); eta = (x, y, z, phi,
     theta, psi) in local NED about home; nu = (u, v, w, p, q, r) body velocity
     over ground; age: seconds between t and the moment it was read; valid: False
-    when the source has no usable state (e.g. no sample within its timeout).
+    when the source has no usable state (e.g. no sample within its timeout); fix:
+    the position jumped at this sample because the navigation system took a fix.
     """
 
     t: float
@@ -33,6 +34,7 @@ class NavState:
     nu: np.ndarray
     age: float = 0.0
     valid: bool = True
+    fix: bool = False  # a position fix (reset) moved the position at this sample (cf. ODOMETRY reset_counter)
 
 
 @dataclass(frozen=True)

@@ -216,6 +216,8 @@ def _service_config(args, sitl: bool):
         over.append({"store": {"path": args.store}})
     if getattr(args, "disturbance", None):
         over.append({"sitl": {"disturbance": args.disturbance}})
+    if getattr(args, "nav", None):
+        over.append({"navigation": {"profile": args.nav}})
     if args.rate:
         over.append({"control": {"rate_hz": float(args.rate)}})
     return load_config(args.config, over, base)
@@ -225,6 +227,7 @@ def cmd_serve(args, sitl: bool = False) -> int:
     import signal
 
     from ..vehicle_sim import ParameterError, load_preset
+    from ..vehicle_sim.navigation import NavModel
     from .app import GainError, Service
     from .config import ConfigError
     from .link import UdpLink
@@ -245,7 +248,10 @@ def cmd_serve(args, sitl: bool = False) -> int:
         print(f"auvmission: refusing to start: vehicle.preset {cfg['vehicle']['preset']!r}: {e}", file=sys.stderr)
         return 2
     try:
-        backend = SitlBackend(params, s["integrator"], s["plant_step"], s["disturbance"], s["current"], s["start"])
+        nv = cfg["navigation"]
+        nav = None if nv["profile"] == "ideal" else NavModel(nv["profile"], nv["seed"])
+        backend = SitlBackend(params, s["integrator"], s["plant_step"], s["disturbance"], s["current"], s["start"],
+                              nav)
         if cfg["mavlink"]["tlog"]:
             FsPath(cfg["mavlink"]["tlog"]).parent.mkdir(parents=True, exist_ok=True)
         link = UdpLink(cfg["mavlink"]["listen"], cfg["mavlink"]["sysid"], cfg["mavlink"]["compid"],
@@ -410,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "(lockstep). Default 1, or 0 with --demo")
     st.add_argument("--demo", action="store_true", help="upload and run the built-in Table 7.1 mission")
     st.add_argument("--disturbance", choices=["none", "u-on"], help="SITL disturbances (u-on: section 7.1.2)")
+    st.add_argument("--nav", metavar="PROFILE", choices=profile_names(),
+                    help="simulated navigation system: " + ", ".join(profile_names()) + " (default ideal: the exact "
+                         "state every tick); the service's state estimator runs between it and the law")
     st.add_argument("--max-time", type=_positive, help="stop after this much simulated time (s)")
     st.set_defaults(func=lambda a: cmd_serve(a, sitl=True))
 

@@ -23,6 +23,10 @@ Sections and keys (defaults in ``DEFAULTS``):
             acceptance_radius (m, for items with param2 = 0), max_first_distance (m; a
             mission whose first way-point is farther is refused at start), reacquire_max
             (path re-acquisitions per way-point before a fault holds the vehicle)
+[navigation] profile (SITL: what the simulated navigation system delivers: "ideal" = the
+            exact state every tick, "dvl-ins", "surface-gnss", "degraded"; see
+            vehicle_sim/navigation.py), seed, estimator ("auto": "exact" for ideal, else
+            "predictor"; or "exact" | "hold" | "predictor")
 [vehicle]   preset (vehicle_sim preset name or TOML path)
 [home]      lat, lon, alt (origin of the local NED frame)
 [sitl]      speedup (1 = real time, N, or 0 = as fast as possible), integrator,
@@ -56,6 +60,7 @@ DEFAULTS: dict = {
                 "disturbance_bound": [1.0, 1.0, 2.0, 0.0, 0.0, 1.0]},
     "mission": {"turn_radius": "auto", "design_current": 0.3, "max_climb_deg": 25.0, "spacing": 3.0, "acceptance_radius": 2.0,
                 "max_first_distance": 1000.0, "reacquire_max": 3},
+    "navigation": {"profile": "ideal", "seed": 0, "estimator": "auto"},
     "vehicle": {"preset": "torpedo-2.3m"},
     "home": {"lat": 47.3977, "lon": 8.5456, "alt": 0.0},
     "sitl": {"speedup": 1.0, "integrator": "rk4", "plant_step": 0.005, "seed": 0, "disturbance": "none",
@@ -168,6 +173,15 @@ def _validate(c: dict) -> None:
         pos(f"mission.{key}", m[key])
     if not (m["acceptance_radius"] >= 0 and m["reacquire_max"] >= 0 and 0 <= m["design_current"] < 5):
         raise ConfigError("mission.acceptance_radius, reacquire_max must be >= 0, design_current in [0, 5) m/s")
+    from ..vehicle_sim.navigation import profile_names
+
+    nv = c["navigation"]
+    if nv["profile"] not in profile_names():
+        raise ConfigError(f"navigation.profile must be one of {', '.join(profile_names())}, got {nv['profile']!r}")
+    if nv["estimator"] not in ("auto", "exact", "hold", "predictor"):
+        raise ConfigError("navigation.estimator must be 'auto', 'exact', 'hold' or 'predictor'")
+    if nv["estimator"] == "exact" and nv["profile"] != "ideal":
+        raise ConfigError("navigation.estimator 'exact' needs navigation.profile 'ideal' (a sample every tick)")
     if c["mavlink"]["home_item"] not in ("auto", "yes", "no"):
         raise ConfigError("mavlink.home_item must be 'auto', 'yes' or 'no'")
     if c["sitl"]["speedup"] < 0:

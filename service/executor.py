@@ -41,6 +41,7 @@ import numpy as np
 
 from ..control import BacksteppingController, PlannedPath, UnderactuatedGains
 from ..control.backstepping import AdaptiveState
+from ..control.estimator import EstimatorConfig, OffsetReference, shift_sigma
 from ..control.gains import u0_for_speed
 from ..planner.feeder import SampleFeeder
 from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target
@@ -119,8 +120,12 @@ def _target(leg: Leg, key: int) -> Target:
 
 class Executor:
     def __init__(self, lumped: dict, gains: UnderactuatedGains, disturbance_bound=(1.0,) * 6, window: int = 7,
-                 kind: str = "bspline", limits: MissionLimits | None = None, speed: float | None = None):
+                 kind: str = "bspline", limits: MissionLimits | None = None, speed: float | None = None,
+                 tau_limits=None, offsets: EstimatorConfig | None = None):
         self.lumped, self.base_gains, self.bound = lumped, gains, disturbance_bound
+        self.tau_limits = tau_limits  # (lo, hi) per DOF: saturation inside the law, no wind-up (control)
+        self.offsets = offsets  # with a navigation filter: the reference absorbs position-fix jumps
+        self.saturated_ticks = 0
         self.window, self.kind = window, kind
         self.limits = limits or MissionLimits()
         self.default_speed = speed if speed is not None else gains.speed.u0 * math.exp(-gains.speed.u3 * gains.delta)
@@ -182,10 +187,11 @@ class Executor:
             self.feeder = SampleFeeder(shaper, targets, self.kind, self.window)
         except (ValueError, ShapingError) as e:
             raise ExecutionError(f"cannot plan the mission: {e}") from e
-        self.ref = PlannedPath(self.feeder.path)
+        self.path_ref = PlannedPath(self.feeder.path)
+        self.ref = self.path_ref if self.offsets is None else OffsetReference(self.path_ref, self.offsets)
         gains = replace(self.base_gains, speed=replace(self.base_gains.speed, u0=u0_for_speed(self.speed,
                                                                                              self.base_gains)))
-        self.ctrl = BacksteppingController(gains, self.lumped, self.bound)
+        self.ctrl = BacksteppingController(gains, self.lumped, self.bound, self.tau_limits)
         fresh = self.ctrl.initial_state(0.0, 0.0)  # estimates start at the nominal values
         self.state = fresh if keep is None else replace(keep, sigma=0.0)
         self.t0 = t
@@ -296,8 +302,10 @@ class Executor:
         if d.fault:
             return self._on_fault(t, eta, tau, d.fault, events)
         self._levelling_since = None
+        if d.saturated:
+            self.saturated_ticks += 1
         self.feeder.update(self.state.sigma)
-        self.ref.final = self.feeder.finished
+        self.path_ref.final = self.feeder.finished
         pos = np.asarray(eta[:3], float)
         self.flown += float(np.linalg.norm(pos - self._last_pos))
         self._last_pos = pos
@@ -332,6 +340,17 @@ class Executor:
             self.running = False
             events.append(Completed())
         return tau, events
+
+    def correct(self, shift=None, jump=None) -> None:
+        """The navigation filter moved the position estimate: the virtual target moves with it
+        (sigma by the along-track part of ``shift``; a fix ``jump`` also shifts the path by its
+        cross-track part, blended out ahead - control.estimator), so the law sees no step."""
+        if not self.running:
+            return
+        if shift is not None:
+            self.state = replace(self.state, sigma=shift_sigma(self.ref, self.state.sigma, shift))
+        if jump is not None and isinstance(self.ref, OffsetReference):
+            self.state = replace(self.state, sigma=self.ref.absorb(self.state.sigma, jump))
 
     def _on_fault(self, t, eta, tau, reason: str, events):
         eta = np.asarray(eta, float)

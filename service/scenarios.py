@@ -37,6 +37,7 @@ import numpy as np
 from ..control import BacksteppingController, Diagnostics, SpiralPath, UnderactuatedGains
 from ..planner import table_7_1
 from .feeder import WaypointFeeder
+from .vehicle import tau_limits
 from ..vehicle_sim import SimulationError, Simulator, load_preset
 from ..vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
 
@@ -72,20 +73,6 @@ class Scenario:
     nav_jumps: tuple = ()  # ((t, (dx, dy, dz)), ...) injected position jumps
     estimator: object = None  # None: "exact" for the ideal profile, "predictor" otherwise; or an EstimatorConfig
     saturate: bool = False  # clip tau at the preset's actuator limits in the control step
-
-
-def tau_limits(params, actuator_set: str = "underactuated"):
-    """Per-DOF (lo, hi) of tau from actuators that each act on one DOF (unit columns)."""
-    lo, hi = np.zeros(6), np.zeros(6)
-    for a in params.actuators.get(actuator_set, ()):
-        col = np.asarray(a.column, float)
-        nz = np.flatnonzero(col)
-        if len(nz) != 1 or col[nz[0]] != 1.0:
-            raise ValueError(f"{params.name}: actuator {a.name} is not a pure generalised force; "
-                             "tau limits need an allocation-aware bound")
-        lo[nz[0]] += a.min
-        hi[nz[0]] += a.max
-    return lo, hi
 
 
 def at_rate(sc: Scenario, rate_hz: float, h_plant: float | None = None) -> Scenario:

@@ -41,10 +41,12 @@ class SitlBackend:
             return NavState(t, eta, nu)
         sample = self.nav.sample(t, eta, nu)
         if sample is not None:
-            self._last = NavState(sample.t, np.asarray(sample.eta, float), np.asarray(sample.nu, float))
+            self._last = NavState(sample.t, np.asarray(sample.eta, float), np.asarray(sample.nu, float),
+                                  fix=bool(sample.fix))
         if self._last is None:
             return NavState(t, eta, nu, 0.0, False)
-        return NavState(self._last.t, self._last.eta, self._last.nu, t - self._last.t, True)
+        last = self._last
+        return NavState(last.t, last.eta, last.nu, t - last.t, True, last.fix and sample is not None)
 
     def truth(self) -> tuple[np.ndarray, np.ndarray]:
         """The simulator's exact state (for metrics and tests; a real vehicle has none)."""

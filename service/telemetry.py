@@ -51,6 +51,7 @@ class Snapshot:
     load: int = 0  # 0..1000
     link_bad: int = 0
     reacquired: int = 0
+    saturated: int = 0  # control ticks with tau clipped at the actuator limits
 
     @property
     def ms(self) -> int:
@@ -128,7 +129,7 @@ def _servo(s: Snapshot):
 def _named(s: Snapshot):
     j = s.jitter
     vals = {"jit_p99_ms": j.get("p99_ms", 0.0), "overruns": float(j.get("overruns", 0)),
-            "reacquired": float(s.reacquired)}
+            "reacquired": float(s.reacquired), "saturated": float(s.saturated)}
     d = s.diag
     if d is not None:
         vals |= {"d_e": d.d_e, "gamma1": d.eta_gamma[1], "gamma2": d.eta_gamma[2], "u_tilde": d.u_tilde,

@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["max_speed", "turn_radius", "BETA_MAX_DEG", "THRUST_RESERVE"]
+import numpy as np
+
+__all__ = ["max_speed", "turn_radius", "tau_limits", "BETA_MAX_DEG", "THRUST_RESERVE"]
 
 BETA_MAX_DEG = 12.0
 THRUST_RESERVE = 0.8
@@ -33,7 +35,10 @@ THRUST_RESERVE = 0.8
 
 def max_speed(params) -> float:
     L = params.lumped()
-    x_max = sum(a.max * a.column[0] for a in params.actuators.get("underactuated", ()) if a.column[0] > 0)
+    from ..vehicle_sim import Allocation
+
+    # the largest surge force the actuator set delivers (propeller models at their nominal speed)
+    x_max = float(Allocation.from_params(params).allocate(np.array([1e6, 0.0, 0.0, 0.0, 0.0, 0.0])).tau[0])
     T = THRUST_RESERVE * x_max
     a, b = L["d_u"], L["d1"]
     if T <= 0:
@@ -47,3 +52,17 @@ def turn_radius(params, speed: float, current: float = 0.0) -> float:
     side = L["d2"] * v + L["d_v"] * v * v
     still = max(L["m1"] * speed * speed / side, 2.0 * params.length)
     return still * ((speed + current) / speed) ** 2
+
+
+def tau_limits(params, actuator_set: str = "underactuated"):
+    """Per-DOF (lo, hi) of tau from actuators that each act on one DOF (unit columns); ValueError otherwise."""
+    lo, hi = np.zeros(6), np.zeros(6)
+    for a in params.actuators.get(actuator_set, ()):
+        col = np.asarray(getattr(a, "column", ()), float)
+        nz = np.flatnonzero(col)
+        if len(nz) != 1 or col[nz[0]] != 1.0:
+            raise ValueError(f"{params.name}: actuator {a.name} is not a pure generalised force; "
+                             "tau limits need an allocation-aware bound")
+        lo[nz[0]] += a.min
+        hi[nz[0]] += a.max
+    return lo, hi

@@ -10,14 +10,16 @@ from mission_patterns import HOME, mission_items
 from auvmission.service.app import build_gains
 from auvmission.service.config import load_config
 from auvmission.service.executor import Completed, Executor, Fault, ItemReached, MissionLimits, Reacquired
+from auvmission.service.backend import ActuatorCommand
 from auvmission.service.sitl import SitlBackend
+from auvmission.vehicle_sim import load_preset
 
 H = 0.02
 
 
 def make(speed=0.6344, start=(0.0, 0.0, 1.0, 0.0), **limits):
     cfg = load_config(None, [{"control": {"speed": speed}}])
-    be = SitlBackend(start=start)
+    be = SitlBackend(load_preset(), start=start)
     lumped = be.params.lumped()
     gains, _ = build_gains(cfg, lumped)
     ex = Executor(lumped, gains, cfg["control"]["disturbance_bound"], 7, "bspline",
@@ -28,12 +30,12 @@ def make(speed=0.6344, start=(0.0, 0.0, 1.0, 0.0), **limits):
 def fly(be, ex, t_end, on_tick=None):
     t, events = 0.0, []
     while ex.running and t < t_end:
-        eta, nu = be.read_state()
+        eta, nu = be.truth()
         if on_tick:
             eta, nu = on_tick(t, eta, nu)
         tau, ev = ex.step(t, eta, nu, H)
         events += ev
-        be.apply(tau)
+        be.apply(ActuatorCommand(tau, tau, tau))
         be.advance(H)
         t += H
     return t, events
@@ -46,7 +48,7 @@ def test_the_configured_speed_is_the_speed_held():
     d_e within [0.18, 0.26] m of delta = 0.22 gives a factor within exp(+-0.04) = +-4 %."""
     for speed in (0.5, 0.8, 1.2):
         be, ex = make(speed)
-        ex.start(mission_items([(160.0, 0.0, 1.0)]), HOME, 0.0, be.read_state()[0])
+        ex.start(mission_items([(160.0, 0.0, 1.0)]), HOME, 0.0, be.truth()[0])
         u = []
         fly(be, ex, 500.0, lambda t, eta, nu: (u.append(nu[0]) if 20 < eta[0] < 140 else None) or (eta, nu))
         assert abs(np.mean(u) / speed - 1.0) < 0.04, (speed, np.mean(u))
@@ -58,7 +60,7 @@ def test_a_singular_state_re_acquires_then_holds():
     fault on every tick ends, after reacquire_max re-acquisitions, in a reported Fault."""
     be, ex = make(reacquire_max=2)
     pts = [(40.0, 0.0, 2.0), (80.0, 0.0, 2.0)]
-    ex.start(mission_items(pts), HOME, 0.0, be.read_state()[0])
+    ex.start(mission_items(pts), HOME, 0.0, be.truth()[0])
 
     def jump_once(t, eta, nu):
         if 60.0 <= t < 60.0 + H / 2:
@@ -89,7 +91,7 @@ def test_a_fault_that_persists_ends_in_a_reported_fault(monkeypatch):
     clock = [0.0]
     monkeypatch.setattr(BacksteppingController, "step", failing)
     be, ex = make(reacquire_max=2)
-    ex.start(mission_items([(40.0, 0.0, 2.0), (80.0, 0.0, 2.0)]), HOME, 0.0, be.read_state()[0])
+    ex.start(mission_items([(40.0, 0.0, 2.0), (80.0, 0.0, 2.0)]), HOME, 0.0, be.truth()[0])
     _, events = fly(be, ex, 100.0, lambda t, eta, nu: (clock.__setitem__(0, t), (eta, nu))[1])
     re = [e for e in events if isinstance(e, Reacquired)]
     faults = [e for e in events if isinstance(e, Fault)]
@@ -115,7 +117,7 @@ def test_random_missions_never_crash_and_never_hold_unreported(legs, acceptance)
     items = [type(it)(*(getattr(it, f) for f in ("seq", "frame", "command", "param1")), acceptance,
                       *(getattr(it, f) for f in ("param3", "param4", "x", "y", "z"))) for it in items]
     be, ex = make()
-    ex.start(items, HOME, 0.0, be.read_state()[0])
+    ex.start(items, HOME, 0.0, be.truth()[0])
     _, events = fly(be, ex, 150.0)
     assert ex.running or any(isinstance(e, (Completed, Fault)) for e in events)
     reached = [e.seq for e in events if isinstance(e, ItemReached)]

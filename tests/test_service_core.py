@@ -176,3 +176,28 @@ def _item(it):
                                              round(it.x * 1e7), round(it.y * 1e7), it.z, mav.MAV_MISSION_TYPE_MISSION)
     m._header = mav.MAVLink_header(m.id, srcSystem=255, srcComponent=190)
     return m
+
+
+@pytest.mark.parametrize("profile", ["dvl-ins", "degraded"])
+def test_a_mission_flown_on_navigation_output_through_the_estimator(tmp_path, profile):
+    """The SITL's navigation model between plant and service (rate, latency, noise, bias, drift and fix
+    jumps): the predictor feeds the law; the lawnmower completes, every item reached in order."""
+    from auvmission.vehicle_sim.navigation import NavModel
+
+    cfg = load_config(None, [{"navigation": {"profile": profile}}])
+    s = Service(cfg, SitlBackend(load_preset(), start=(0.0, 0.0, 1.0, 0.0), nav=NavModel(profile, 3)), Recorder(),
+                MissionStore(None), realtime=False, speedup=0)
+    try:
+        s.peers[("127.0.0.1", 9)] = 0.0
+        assert s.nav.kind == "predictor"
+        pts = [(20.0, 0.0, 3.0), (60.0, 0.0, 3.0), (60.0, 30.0, 5.0), (20.0, 30.0, 5.0)]
+        start(s, pts)
+        while s.commander.flying and s.t < 900:
+            s.control_tick()
+            s.advance(s.period)
+            s.t += s.period
+        reached = [m.seq for m in s.link.sent if m.get_type() == "MISSION_ITEM_REACHED"]
+        assert reached == [0, 1, 2, 3] and s.commander.mission_state == mav.MISSION_STATE_COMPLETE, s.link.texts()
+        assert s.nav.est.samples > 0
+    finally:
+        s.shutdown()
