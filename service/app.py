@@ -34,6 +34,8 @@ from .executor import Completed, Executor, ExecutionError, Fault, ItemReached, M
 from .geodesy import Home
 from .loop import Jitter, run
 from .mission import MissionError
+from .security import Gate, denial_reply
+from .watchdog import Watchdog
 from .protocol import MissionChanged, MissionProtocol, Send, SetCurrent, Status, StoreMission
 from .store import MissionStore, StoreError
 from .telemetry import Snapshot, Telemetry, global_position
@@ -69,14 +71,15 @@ def statustext_chunks(severity: int, text: str, text_id: int) -> list:
 
 class Service:
     def __init__(self, cfg: dict, backend, link, store: MissionStore | None = None, realtime: bool = True,
-                 speedup: float = 1.0, clock=time.monotonic):
+                 speedup: float = 1.0, clock=time.monotonic, params=None):
         self.cfg, self.backend, self.link = cfg, backend, link
         self.store = store or MissionStore(None)
         self.clock = clock
         self.realtime, self.speedup = realtime, speedup
         m, c, ms = cfg["mavlink"], cfg["control"], cfg["mission"]
         self.sysid, self.compid = m["sysid"], m["compid"]
-        params = backend.params
+        params = params if params is not None else backend.params  # the service owns the vehicle parameters
+        self.params = params
         lumped = params.lumped()
         self.gains, gain_report = build_gains(cfg, lumped)
         for line in gain_report.splitlines():
@@ -113,6 +116,8 @@ class Service:
                                         clear_guard=lambda: self.commander.clear_guard(), deferred_commit=True,
                                         prefer_int=True)
         self.tm = Telemetry(cfg["telemetry"])
+        self.gate = Gate(cfg)
+        self.watchdog = Watchdog()
         self.commander = Commander(self.sysid, self.compid, self.executor, home, lambda: self.protocol.items,
                                    lambda: self.state.eta, lambda: self.t, backend.shift_origin, self.tm,
                                    self.max_speed, self._param_list)
@@ -127,12 +132,14 @@ class Service:
         self.state = backend.read()
         self._backend_failed = False
         self._nav_lost = None  # vehicle time since when no valid navigation state arrived
+        self._nav_seen = False
         self._text_id = 0
         self._texts: dict = {}  # text -> last time sent
         self.running = True
         self._tm_errors: set = set()
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="store")
         self._saves: list = []  # (future, is the write of a StoreMission)
+        self.watchdog.ready(f"listening on {link.address[0]}:{link.address[1]}")
         logs.event("service_start", sysid=self.sysid, listen=f"{link.address[0]}:{link.address[1]}",
                    rate_hz=c["rate_hz"], mission_items=len(items), home=f"{home.lat},{home.lon}")
 
@@ -227,6 +234,12 @@ class Service:
 
     # -- input ---------------------------------------------------------------------
     def handle(self, msg, peer, now: float) -> None:
+        v = self.gate.check(msg, peer, now)  # who may command, rate limits (security.py)
+        if v.action != "allow":
+            if v.action == "deny":
+                for r in denial_reply(msg, v):
+                    self.link.send(r, peer)
+            return
         name = msg.get_type()
         if name == "HEARTBEAT":
             if msg.type != mav.MAV_TYPE_SUBMARINE or msg.get_srcSystem() != self.sysid:
@@ -284,16 +297,17 @@ class Service:
             self._safe_state(f"backend read: {e}")
         est = self.nav.update(self.t, self.state)
         if est is not None:
-            self._nav_lost = None
+            self._nav_lost, self._nav_seen = None, True
         shift, jump = self.nav.corrections()
         if shift is not None or jump is not None:
             self.executor.correct(shift, jump)
         eta, nu = est if est is not None else (self.state.eta, self.state.nu)
         tau = np.zeros(6)
-        if est is None:  # no usable navigation state: no thrust; a failsafe once it lasts
+        if est is None:  # no usable state: no thrust; the failsafe at once (or after a start-up grace)
             self._nav_lost = self.t if self._nav_lost is None else self._nav_lost
-            if cmd.flying and self.t - self._nav_lost > NAV_TIMEOUT:
-                self._safe_state(f"no valid navigation state for {NAV_TIMEOUT:g} s")
+            if cmd.flying and (self._nav_seen or self.t - self._nav_lost > NAV_TIMEOUT):
+                why = getattr(self.backend, "invalid_reason", "") or f"no valid navigation state for {NAV_TIMEOUT:g} s"
+                self._safe_state(f"failsafe: {why}")
         elif cmd.flying and cmd.armed:
             try:
                 tau, events = self.executor.step(self.t, eta, nu, h)
@@ -369,7 +383,8 @@ class Service:
             self._safe_state(f"vehicle model stopped: {e}")
 
     def notify_alive(self) -> None:
-        """Called once per tick (the systemd watchdog hooks in here)."""
+        """Once per tick from the loop: the systemd watchdog (a stalled loop stops notifying)."""
+        self.watchdog.ping()
 
     # -- main loop -----------------------------------------------------------------------
     def poll(self, timeout: float) -> None:
@@ -392,6 +407,7 @@ class Service:
 
     def shutdown(self) -> None:
         """Stop thrust, persist, close the link."""
+        self.watchdog.stopping()
         self.running = False
         self.executor.stop()
         try:

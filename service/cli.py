@@ -218,20 +218,39 @@ def _service_config(args, sitl: bool):
         over.append({"sitl": {"disturbance": args.disturbance}})
     if getattr(args, "nav", None):
         over.append({"navigation": {"profile": args.nav}})
+    if getattr(args, "backend", None):
+        over.append({"zenoh": {"backend": args.backend}})
     if args.rate:
         over.append({"control": {"rate_hz": float(args.rate)}})
     return load_config(args.config, over, base)
+
+
+def _backend(cfg: dict, params):
+    """The vehicle the loop drives: in-process SITL, a vehicle's actuators over Zenoh, or the simulator process."""
+    kind = cfg["zenoh"]["backend"]
+    if kind == "zenoh":
+        from .zenoh.actuator_backend import ZenohActuatorBackend
+
+        return ZenohActuatorBackend(cfg["zenoh"])
+    if kind == "zenoh-sim":
+        from .zenoh.sim_process import ZenohSimBackend
+
+        return ZenohSimBackend(cfg["zenoh"], start_timeout=10.0)
+    from ..vehicle_sim.navigation import NavModel
+    from .sitl import SitlBackend
+
+    s, nv = cfg["sitl"], cfg["navigation"]
+    nav = None if nv["profile"] == "ideal" else NavModel(nv["profile"], nv["seed"])
+    return SitlBackend(params, s["integrator"], s["plant_step"], s["disturbance"], s["current"], s["start"], nav)
 
 
 def cmd_serve(args, sitl: bool = False) -> int:
     import signal
 
     from ..vehicle_sim import ParameterError, load_preset
-    from ..vehicle_sim.navigation import NavModel
     from .app import GainError, Service
     from .config import ConfigError
-    from .link import UdpLink
-    from .sitl import SitlBackend
+    from .link import Signing, SigningError, UdpLink
     from .store import MissionStore
 
     try:
@@ -248,23 +267,27 @@ def cmd_serve(args, sitl: bool = False) -> int:
         print(f"auvmission: refusing to start: vehicle.preset {cfg['vehicle']['preset']!r}: {e}", file=sys.stderr)
         return 2
     try:
-        nv = cfg["navigation"]
-        nav = None if nv["profile"] == "ideal" else NavModel(nv["profile"], nv["seed"])
-        backend = SitlBackend(params, s["integrator"], s["plant_step"], s["disturbance"], s["current"], s["start"],
-                              nav)
-        if cfg["mavlink"]["tlog"]:
-            FsPath(cfg["mavlink"]["tlog"]).parent.mkdir(parents=True, exist_ok=True)
-        link = UdpLink(cfg["mavlink"]["listen"], cfg["mavlink"]["sysid"], cfg["mavlink"]["compid"],
-                       cfg["mavlink"]["tlog"] or None)
-    except (OSError, ValueError) as e:
+        backend = _backend(cfg, params)
+    except (OSError, ValueError, TimeoutError, RuntimeError) as e:
+        print(f"auvmission: cannot start the {cfg['zenoh']['backend']} backend: {e}", file=sys.stderr)
+        return 2
+    try:
+        m = cfg["mavlink"]
+        if m["tlog"]:
+            FsPath(m["tlog"]).parent.mkdir(parents=True, exist_ok=True)
+        link = UdpLink(m["listen"], m["sysid"], m["compid"], m["tlog"] or None, signing=Signing.from_config(m),
+                       tlog_max_bytes=int(m["tlog_max_mb"] * 1e6), tlog_keep=m["tlog_keep"])
+    except (OSError, ValueError, SigningError) as e:
+        backend.close()
         print(f"auvmission: cannot start: {e}", file=sys.stderr)
         return 2
-    speedup = s["speedup"]
+    speedup = s["speedup"] if cfg["zenoh"]["backend"] != "zenoh" else 1.0  # a real vehicle runs in real time
     try:
         svc = Service(cfg, backend, link, MissionStore(cfg["store"]["path"] or None), realtime=speedup > 0,
-                      speedup=speedup)
+                      speedup=speedup, params=params)
     except GainError as e:
         link.close()
+        backend.close()
         print(f"auvmission: refusing to start: {e}", file=sys.stderr)
         return 2
 
@@ -399,11 +422,15 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--rate", type=_positive, help="control rate in Hz (default 50; gains are made admissible)")
         sp.add_argument("--tlog", help="write a MAVLink telemetry log (.tlog) here")
         sp.add_argument("--store", help="file that persists the mission (default auvmission-mission.json)")
+        sp.add_argument("--backend", choices=["sitl", "zenoh", "zenoh-sim"],
+                        help="what the loop drives: the in-process simulator (sitl, default), a vehicle's actuator "
+                             "interface over Zenoh (zenoh), or `auvmission vehicle-sim --zenoh --lockstep` as its own "
+                             "process (zenoh-sim); sessions from [zenoh]")
 
     sv = sub.add_parser("serve", help="run the mission-execution service in real time",
                         description="Run the service: MAVLink over UDP, mission protocol, planner window, "
-                        "controller at a fixed rate. The vehicle backend is the in-process SITL model "
-                        "(the Zenoh thruster/simulator backends are not implemented yet).")
+                        "controller at a fixed rate, driving the backend of [zenoh] backend / --backend: the "
+                        "in-process SITL model, a vehicle's thruster interface over Zenoh, or the simulator process.")
     service_opts(sv, False)
     sv.set_defaults(func=lambda a: cmd_serve(a, sitl=False))
 

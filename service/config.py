@@ -34,6 +34,8 @@ Sections and keys (defaults in ``DEFAULTS``):
             run is deterministic as it is), disturbance ("none" | "u-on"),
             current (NED m/s), start (x, y, z, psi of the vehicle in local NED)
 [store]     path of the persisted mission ("" = keep in memory only)
+[mavlink] signing keys and [security] (who may command, rate limits): security_config.py
+[zenoh]     backend ("sitl" | "zenoh" | "zenoh-sim"), session and key space: zenoh/config.py
 [log]       level
 
 A key given on the command line as ``--set section.key=value`` (TOML value
@@ -46,6 +48,11 @@ from __future__ import annotations
 import copy
 import tomllib
 from pathlib import Path
+
+from .security_config import SECURITY_DEFAULTS, VARIABLE_LISTS
+from .security_config import validate as validate_security
+from .zenoh.config import ZENOH_DEFAULTS
+from .zenoh.config import validate as validate_zenoh
 
 __all__ = ["DEFAULTS", "ConfigError", "load_config", "parse_override"]
 
@@ -70,6 +77,11 @@ DEFAULTS: dict = {
 }
 
 
+for _sec, _keys in SECURITY_DEFAULTS.items():  # signing, admission and tlog keys (security_config.py)
+    DEFAULTS.setdefault(_sec, {}).update(copy.deepcopy(_keys))
+DEFAULTS["zenoh"] = copy.deepcopy(ZENOH_DEFAULTS)  # backends over Zenoh (zenoh/config.py)
+
+
 class ConfigError(ValueError):
     pass
 
@@ -77,6 +89,10 @@ class ConfigError(ValueError):
 def _check(base: dict, new: dict, where: str) -> None:
     for k, v in new.items():
         key = f"{where}.{k}" if where else k
+        if key in VARIABLE_LISTS:
+            if k not in base:
+                raise ConfigError(f"unknown configuration key {key!r}")
+            continue  # free-length lists: validated by security_config.validate
         if k not in base:
             raise ConfigError(f"unknown configuration key {key!r}")
         b = base[k]
@@ -198,3 +214,8 @@ def _validate(c: dict) -> None:
     host, _, port = c["mavlink"]["listen"].rpartition(":")
     if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
         raise ConfigError(f"mavlink.listen must be HOST:PORT, got {c['mavlink']['listen']!r}")
+    validate_security(c, ConfigError)
+    try:
+        validate_zenoh(c["zenoh"])
+    except ValueError as e:
+        raise ConfigError(str(e)) from None

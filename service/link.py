@@ -400,8 +400,14 @@ class UdpLink:
                  tlog_max_bytes: int = 0, tlog_keep: int = 0, clock=time.monotonic):
         host, _, port = listen.rpartition(":")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((host, int(port)))
+        # no SO_REUSEADDR: a second service on the same port must fail here, not silently share the
+        # ground station's traffic with the first one
+        try:
+            self.sock.bind((host, int(port)))
+        except OSError as e:
+            self.sock.close()
+            raise OSError(e.errno, f"cannot bind UDP {host}:{port}: {e.strerror} (is another service running "
+                                   f"on it? QGroundControl also listens on 14550 when it runs on this machine)") from None
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()
         self.sysid, self.compid = sysid, compid

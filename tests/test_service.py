@@ -151,8 +151,17 @@ class LossyProxy(threading.Thread):
                     out.sendto(data, dest)
 
 
+@pytest.fixture
+def svc_shared(tmp_path):
+    """Two stations write one after the other here: the one-writer lock (security.write_lock_s) off."""
+    s = ServiceProcess(tmp_path, "--set", "security.write_lock_s=0")
+    yield s
+    s.stop()
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_lossy_link_upload_completes_or_cancels_cleanly(svc, seed):
+def test_lossy_link_upload_completes_or_cancels_cleanly(svc_shared, seed):
+    svc = svc_shared
     direct = svc.gcs()
     previous = mission(4, depth=3.0)
     direct.upload(previous)
@@ -389,3 +398,16 @@ def test_set_current_while_running_jumps_ahead(tmp_path):
         assert nxt is not None and nxt.seq == 12
     finally:
         s.stop()
+
+
+def test_a_second_service_on_the_same_port_refuses_to_start(svc, tmp_path):
+    """No SO_REUSEADDR: the second instance must not silently take the ground station's traffic."""
+    import subprocess
+    import sys
+
+    assert svc.gcs().wait_heartbeat(5.0) is not None  # the first one is up and bound
+    r = subprocess.run([sys.executable, "-m", "auvmission.service.cli", "sitl", "--listen", svc.address,
+                        "--store", str(tmp_path / "other.json"), "--max-time", "1"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "cannot bind UDP" in r.stderr and "Traceback" not in r.stderr
+    assert svc.gcs().wait_heartbeat(5.0) is not None  # the first one still serves

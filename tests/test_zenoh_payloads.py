@@ -147,7 +147,7 @@ def test_config_defaults_and_errors_name_the_key():
                          ({"state_timeout": 0}, "zenoh.state_timeout"), ({"listen": "127.0.0.1:7447"}, "zenoh.listen"),
                          ({"user": "u"}, "zenoh.user"), ({"telemetry": {"odom": -1}}, "zenoh.telemetry.odom"),
                          ({"telemetry": {"imu": 1}}, "zenoh.telemetry.imu"), ({"nope": 1}, "zenoh.nope"),
-                         ({"nav": "perfect"}, "zenoh.nav"), ({"multicast_scouting": 1}, "zenoh.multicast_scouting")]:
+                         ({"nav": "ideal"}, "zenoh.nav"), ({"multicast_scouting": 1}, "zenoh.multicast_scouting")]:
         with pytest.raises(ValueError, match=key.replace(".", r"\.")):
             merged(section)
     validate(ZENOH_DEFAULTS)

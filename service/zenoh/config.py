@@ -22,8 +22,6 @@ require_actuators  the actuator side's token alive/actuators must be present for
 lockstep_timeout   s the lockstep client waits for the simulator's next step before it fails
 sim_watchdog       s without a command before the simulator (as a thruster driver) zeroes thrust
 sim_rt_step        s between real-time simulator steps
-nav                navigation profile of the simulator process (vehicle_sim.navigation)
-nav_seed           its seed
 [zenoh.telemetry]  rate of each stream in Hz (0 = off): odom, wrench, controller, mission
 """
 
@@ -58,8 +56,6 @@ ZENOH_DEFAULTS: dict = {
     "lockstep_timeout": 2.0,
     "sim_watchdog": 0.3,
     "sim_rt_step": 0.01,
-    "nav": "ideal",
-    "nav_seed": 0,
     "telemetry": {"odom": 10.0, "wrench": 10.0, "controller": 5.0, "mission": 1.0},
 }
 
@@ -130,13 +126,6 @@ def validate(section: dict) -> None:
             err(k, "must be > 0")
     if "connect_retry_ms" in s and not (isinstance(s["connect_retry_ms"], int) and 10 <= s["connect_retry_ms"] <= 60000):
         err("connect_retry_ms", "must be an integer in 10..60000")
-    if "nav_seed" in s and not isinstance(s["nav_seed"], int):
-        err("nav_seed", "must be an integer")
-    if "nav" in s:
-        from ...vehicle_sim.navigation import PROFILES
-
-        if s["nav"] not in PROFILES:
-            err("nav", f"must be one of {', '.join(PROFILES)}")
     if bool(s.get("user")) != bool(s.get("password")):
         err("user", "and zenoh.password must be given together")
     tel = s.get("telemetry", {})

@@ -95,7 +95,8 @@ class SimProcess:
         s = cfg["sitl"]
         self.sim = make_simulator(cfg["vehicle"]["preset"], s)
         self.plant_step = float(s["plant_step"])
-        self.nav = NavModel(nav or z["nav"], z["nav_seed"] if nav_seed is None else nav_seed)
+        nv = cfg["navigation"]  # the same [navigation] section the in-process SITL reads
+        self.nav = NavModel(nav or nv["profile"], nv["seed"] if nav_seed is None else nav_seed)
         self.step = 0
         self.rejected = 0
         self.watchdog_trips = 0
