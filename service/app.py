@@ -297,6 +297,9 @@ class Service:
             self._safe_state(f"backend read: {e}")
         est = self.nav.update(self.t, self.state)
         if est is not None:
+            if self._nav_lost is not None and self._nav_seen and cmd.fault and cmd.fault.startswith("failsafe"):
+                self.status(mav.MAV_SEVERITY_NOTICE, "vehicle state valid again: AUTO resumes the mission")
+                cmd.fault = None
             self._nav_lost, self._nav_seen = None, True
         shift, jump = self.nav.corrections()
         if shift is not None or jump is not None:
