@@ -82,10 +82,29 @@ def cmd_plan(args) -> int:
     from .missionfile import MissionFileError, read_mission
     from .mission import MissionError
 
+    if args.global_sigma and args.kind != "quintic":
+        print("auvmission plan: error: --global-sigma is the printed absolute-sigma quintic: use it with "
+              "--kind quintic", file=sys.stderr)
+        return 2
+    if args.plot is not None:
+        fmt = FsPath(args.plot).suffix.lstrip(".").lower()
+        try:
+            from matplotlib.figure import Figure
+
+            known = Figure().canvas.get_supported_filetypes()
+        except ImportError:
+            known = None  # no matplotlib: the figure is skipped with a message
+        if known is not None and fmt not in known:
+            print(f"auvmission plan: error: --plot {args.plot}: unknown figure format {fmt!r} "
+                  f"(one of {', '.join(sorted(known))})", file=sys.stderr)
+            return 2
     try:
         mission = read_mission(args.mission, args.home)
         wps = np.array([w.ned for w in mission.waypoints()], dtype=float)
         out = args.output or FsPath(FsPath(args.mission).stem + "-path.csv")
+        for f in (out, args.plot):
+            if f is not None:
+                FsPath(f).parent.mkdir(parents=True, exist_ok=True)
         _plan_and_report(wps, args.kind, args.window, out, args.plot, args.step,
                          f"{args.mission} ({args.kind}, W={args.window})", args.global_sigma)
         return 0

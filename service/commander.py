@@ -264,7 +264,8 @@ class Commander:
         if kind == "PARAM_REQUEST_READ" and msg.param_index >= 0:
             idx = msg.param_index if msg.param_index < n else None
         if idx is None:
-            return []
+            what = f"index {msg.param_index}" if kind == "PARAM_REQUEST_READ" and msg.param_index >= 0 else repr(pid)
+            return [Status(mav.MAV_SEVERITY_WARNING, f"no parameter {what} ({n} parameters, PARAM_REQUEST_LIST lists them)")]
         out = [pv(idx)]
         if kind == "PARAM_SET":
             out.append(Status(mav.MAV_SEVERITY_WARNING, f"{pid} is read-only: set it in the config file"))

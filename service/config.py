@@ -115,8 +115,10 @@ def _check(base: dict, new: dict, where: str) -> None:
         elif isinstance(b, (int, float)) and not isinstance(b, bool):
             if not isinstance(v, (int, float)):
                 raise ConfigError(f"{key} must be a number, got {v!r}")
-            if isinstance(b, int) and not isinstance(b, bool) and isinstance(v, float) and not v.is_integer():
-                raise ConfigError(f"{key} must be an integer, got {v!r}")
+            if isinstance(b, int) and not isinstance(b, bool) and isinstance(v, float):
+                if not v.is_integer():
+                    raise ConfigError(f"{key} must be an integer, got {v!r}")
+                new[k] = int(v)  # 7.0 -> 7: the key is an integer
         elif isinstance(b, list):
             if not isinstance(v, list) or len(v) != len(b) or not all(isinstance(x, (int, float)) for x in v):
                 raise ConfigError(f"{key} must be a list of {len(b)} numbers, got {v!r}")

@@ -47,17 +47,23 @@ class DemoClient(threading.Thread):
             logs.event("demo_uploaded", items=len(items))
             if gs.arm() != mav.MAV_RESULT_ACCEPTED or gs.mission_start() != mav.MAV_RESULT_ACCEPTED:
                 raise RuntimeError("vehicle refused to arm or start")
-            n, de, t = len(items), float("nan"), 0.0
+            n, de, t, pending = len(items), None, 0.0, None
             while True:
-                m = gs.recv(["MISSION_ITEM_REACHED", "NAMED_VALUE_FLOAT", "MISSION_CURRENT", "STATUSTEXT"], 30.0)
+                m = gs.recv(["MISSION_ITEM_REACHED", "NAMED_VALUE_FLOAT", "MISSION_CURRENT", "STATUSTEXT",
+                             "GLOBAL_POSITION_INT"], 30.0)
                 if m is None:
                     raise RuntimeError("vehicle went silent")
                 kind = m.get_type()
                 if kind == "NAMED_VALUE_FLOAT" and m.name == "d_e":
-                    de, t = m.value, m.time_boot_ms / 1000.0
+                    de = m.value  # the latest sample; shown once, with the next reached item
                 elif kind == "MISSION_ITEM_REACHED":
-                    extra = {} if de != de else {"d_e": de, "t_s": round(t, 1)}  # none before the first sample
-                    logs.event("demo_progress", waypoint=f"{m.seq + 1}/{n}", **extra)
+                    pending = m.seq
+                elif kind == "GLOBAL_POSITION_INT" and pending is not None:
+                    # sent in the tick the item was reached: its vehicle time is that of the reach
+                    t = m.time_boot_ms / 1000.0
+                    extra = {} if de is None else {"d_e": round(de, 4)}
+                    logs.event("demo_progress", waypoint=f"{pending + 1}/{n}", t_s=round(t, 1), **extra)
+                    pending, de = None, None
                 elif kind == "STATUSTEXT" and m.severity <= mav.MAV_SEVERITY_WARNING:
                     logs.event("demo_vehicle_says", text=m.text)
                 elif kind == "MISSION_CURRENT" and m.mission_state == mav.MISSION_STATE_COMPLETE:

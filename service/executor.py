@@ -239,6 +239,8 @@ class Executor:
             self.items, self.home = tuple(items), home
             return None
         old = self.items
+        if len(items) == len(old) and all(_same(a, b) for a, b in zip(old, items)):
+            return None  # the identical mission again: nothing changes (sigma and estimates kept)
         if extends(old, items) and not any(leg.terminal or leg.orbit_unlimited for leg in self.legs[-1:]):
             try:
                 fp = self.plan(items, home, start_ned=tuple(np.asarray(eta, float)[:3]))

@@ -170,6 +170,9 @@ def build_plan(items, home: Home | None, *, first_seq: int = 0, home_rule: str =
             add(Leg(s, (x, y, 0.0), acceptance=acceptance, through=True, terminal=True))
             break
         p = item_ned(it, home)
+        if p[2] < -1e-6:  # absolute-altitude frames: only home tells whether it is above the surface
+            raise MissionError(C.MAV_MISSION_INVALID_PARAM7, f"altitude {it.z:g} m is {-p[2]:.2f} m above the "
+                               f"surface at home (altitude {home.alt:g} m)", s)
         acc = it.param2 if c == C.MAV_CMD_NAV_WAYPOINT and it.param2 > 0 else acceptance
         if c == C.MAV_CMD_NAV_WAYPOINT:
             turns = _turns(it.param1, held, turn_radius) if it.param1 > 0 else 0.0

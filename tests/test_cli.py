@@ -3,10 +3,14 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from auvmission.service.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_help_reads_well():
@@ -44,3 +48,22 @@ def test_demo_plans_table_7_1(tmp_path):
     assert main(["demo", "--out-dir", str(tmp_path)]) == 0
     data = np.loadtxt(tmp_path / "table-7.1-path.csv", delimiter=",", skiprows=1)
     assert data[-1, 0] == 75.0 and (tmp_path / "table-7.1-path.png").exists()
+
+
+def test_plan_refuses_bad_options_cleanly_and_creates_output_folders(tmp_path, capsys):
+    wpl = str(ROOT / "deploy" / "missions" / "table-7.1.waypoints")
+    assert main(["plan", wpl, "--global-sigma", "-o", str(tmp_path / "a.csv")]) == 2
+    assert "--kind quintic" in capsys.readouterr().err and not (tmp_path / "a.csv").exists()
+    assert main(["plan", wpl, "--plot", str(tmp_path / "p.jpgx"), "-o", str(tmp_path / "b.csv")]) == 2
+    assert "unknown figure format 'jpgx'" in capsys.readouterr().err and not (tmp_path / "b.csv").exists()
+    out, fig = tmp_path / "new" / "c.csv", tmp_path / "other" / "c.png"
+    assert main(["plan", wpl, "-o", str(out), "--plot", str(fig)]) == 0
+    assert out.exists() and fig.exists()
+
+
+def test_integer_config_keys_take_integral_floats():
+    from auvmission.service.config import ConfigError, load_config
+
+    assert load_config(None, ["control.window=7.0"])["control"]["window"] == 7
+    with pytest.raises(ConfigError, match="control.window must be an integer"):
+        load_config(None, ["control.window=7.5"])

@@ -189,3 +189,12 @@ def test_params_are_read_only():
     out = rig.cmd.param(msg, "gcs")
     pv = out[0].msg
     assert pv.param_value == 50.0 and "read-only" in texts(out)
+
+
+def test_unknown_parameter_gets_an_answer():
+    rig = Rig()
+    msg = mav.MAVLink_param_request_read_message(1, 1, b"NOPE", -1)
+    out = rig.cmd.param(msg, "gcs")
+    assert "no parameter 'NOPE'" in texts(out)
+    msg = mav.MAVLink_param_request_read_message(1, 1, b"", 99)
+    assert "no parameter index 99" in texts(rig.cmd.param(msg, "gcs"))

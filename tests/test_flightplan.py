@@ -128,3 +128,13 @@ def test_unsupported_command_is_named():
     with pytest.raises(MissionError) as e:
         validate_item(do(3, mav.MAV_CMD_DO_SET_SERVO, 1, 1500))
     assert e.value.code == mav.MAV_MISSION_UNSUPPORTED and "item 3" in str(e.value)
+
+
+def test_absolute_altitude_above_the_surface_is_refused_against_home():
+    home = Home(47.3977, 8.5456, 430.0)  # a lake 430 m above sea level
+    ok = MissionItem(0, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_NAV_WAYPOINT, 0, 0, 0, 0, 47.3978, 8.5456, 425.0)
+    assert build_plan([ok], home).legs[0].ned[2] == pytest.approx(5.0)
+    above = MissionItem(0, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_NAV_WAYPOINT, 0, 0, 0, 0, 47.3978, 8.5456, 440.0)
+    with pytest.raises(MissionError) as e:
+        build_plan([above], home)
+    assert e.value.code == mav.MAV_MISSION_INVALID_PARAM7 and "10.00 m above the surface" in str(e.value)
