@@ -19,7 +19,35 @@ import math
 
 from .window import StreamingPlanner
 
-__all__ = ["SampleFeeder"]
+__all__ = ["SampleFeeder", "RawSamples"]
+
+
+class RawSamples:
+    """A sample source over fixed way-points, taken as they are (no shaping): the dissertation's own
+    evenly spaced missions, e.g. Table 7.1 in the scenarios."""
+
+    def __init__(self, points):
+        self.points = [tuple(map(float, p)) for p in points]
+        if not self.points:
+            raise ValueError("no way-points")
+        self._next = 0
+        self._finished = False
+
+    def push(self, target) -> None:
+        raise TypeError("RawSamples takes its way-points at construction")
+
+    def finish(self) -> None:
+        self._finished = True
+
+    def take(self, max_samples: int | None = None):
+        n = len(self.points) - self._next if max_samples is None else min(max_samples, len(self.points) - self._next)
+        out = self.points[self._next:self._next + n]
+        self._next += n
+        return out, {}
+
+    @property
+    def done(self) -> bool:
+        return self._finished and self._next >= len(self.points)
 
 
 class SampleFeeder:

@@ -31,13 +31,13 @@ from . import logs
 from .backend import ActuatorCommand
 from .commander import AUTO, HOLD, MODE_NAMES, Broadcast, Commander, PersistHome
 from .executor import Completed, Executor, ExecutionError, Fault, ItemReached, MissionLimits, Reacquired
-from .geodesy import Home
+from .mission.geodesy import Home
 from .loop import Jitter, run
 from .mission import MissionError
 from .security import Gate, denial_reply
 from .watchdog import Watchdog
 from .protocol import MissionChanged, MissionProtocol, Send, SetCurrent, Status, StoreMission
-from .store import MissionStore, StoreError
+from .mission.store import MissionStore, StoreError
 from .telemetry import Snapshot, Telemetry, global_position
 from .navigation import Navigation
 from .vehicle import max_speed, tau_limits, turn_radius
@@ -139,9 +139,34 @@ class Service:
         self._tm_errors: set = set()
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="store")
         self._saves: list = []  # (future, is the write of a StoreMission)
+        self.zenoh_tm = self._zenoh_telemetry(cfg["zenoh"])
         self.watchdog.ready(f"listening on {link.address[0]}:{link.address[1]}")
         logs.event("service_start", sysid=self.sysid, listen=f"{link.address[0]}:{link.address[1]}",
                    rate_hz=c["rate_hz"], mission_items=len(items), home=f"{home.lat},{home.lon}")
+
+    def _zenoh_telemetry(self, z: dict):
+        """tel/* and srv/state over Zenoh (``zenoh.telemetry_enabled``), on the backend's session if it has one."""
+        if not z["telemetry_enabled"]:
+            return None
+        from .zenoh.session import open_session
+        from .zenoh.telemetry import TelemetryPublisher
+
+        own = getattr(self.backend, "session", None) is None
+        session = open_session(z) if own else self.backend.session
+        return TelemetryPublisher(session, z), (session if own else None)
+
+    def _publish_zenoh(self) -> None:
+        from .zenoh.telemetry import TelemetrySnapshot
+
+        cmd, ex = self.commander, self.executor
+        d = ex.last if ex.running else None
+        j = self.jitter.stats()
+        self.zenoh_tm[0].publish(TelemetrySnapshot(
+            self.t, self.state.eta, self.state.nu, self.tau, self.step_count, cmd.mode,
+            d.d_e if d is not None else float("nan"), float(np.linalg.norm(d.eta_gamma)) if d is not None else float("nan"),
+            ex.speed, np.zeros(6), j["median_ms"] / 1e3, self.period, j["overruns"], bool(cmd.fault), cmd.armed,
+            mav.MAV_STATE_CRITICAL if cmd.fault else (mav.MAV_STATE_ACTIVE if cmd.armed else mav.MAV_STATE_STANDBY),
+            ex.current_seq, len(self.protocol.items), cmd.fault or ""))
 
     @property
     def home(self) -> Home:
@@ -386,8 +411,15 @@ class Service:
             self._safe_state(f"vehicle model stopped: {e}")
 
     def notify_alive(self) -> None:
-        """Once per tick from the loop: the systemd watchdog (a stalled loop stops notifying)."""
+        """Once per tick from the loop: the systemd watchdog (a stalled loop stops notifying), Zenoh telemetry."""
         self.watchdog.ping()
+        if self.zenoh_tm is not None:
+            try:
+                self._publish_zenoh()
+            except Exception as e:  # telemetry must never stop the control loop
+                if repr(e) not in self._tm_errors:
+                    self._tm_errors.add(repr(e))
+                    logs.event("telemetry_error", logging.ERROR, streams="zenoh", error=repr(e))
 
     # -- main loop -----------------------------------------------------------------------
     def poll(self, timeout: float) -> None:
@@ -417,6 +449,10 @@ class Service:
             self.backend.close()
         except Exception as e:
             logs.event("backend_error", logging.ERROR, error=repr(e))
+        if self.zenoh_tm is not None:
+            self.zenoh_tm[0].close()
+            if self.zenoh_tm[1] is not None:
+                self.zenoh_tm[1].close()
         self._finish_saves(wait=True)
         self._writer.shutdown(wait=True)
         try:

@@ -14,7 +14,7 @@ __all__ = ["main"]
 
 
 def _home(text: str):
-    from .geodesy import Home
+    from .mission.geodesy import Home
 
     try:
         lat, lon, *alt = (float(v) for v in text.split(","))
@@ -67,7 +67,7 @@ def _plan_and_report(waypoints: np.ndarray, kind: str, window: int, out: FsPath,
     logs.event("planned", kind=kind, window=window, waypoints=len(waypoints), segments=planner.path.n_segments,
                sigma_end=planner.path.sigma_range[1], max_waypoint_error_m=float(err), csv=str(out))
     if plot is not None:
-        from .plots import have_matplotlib, plot_path
+        from .tools.plots import have_matplotlib, plot_path
 
         if not have_matplotlib():
             logs.event("plot_skipped", reason="matplotlib not installed (pip install 'auvmission[plot]')")
@@ -79,7 +79,7 @@ def _plan_and_report(waypoints: np.ndarray, kind: str, window: int, out: FsPath,
 
 def cmd_plan(args) -> int:
     from ..planner import PlannerError
-    from .missionfile import MissionFileError, read_mission
+    from .mission.files import MissionFileError, read_mission
     from .mission import MissionError
 
     if args.global_sigma and args.kind != "quintic":
@@ -131,7 +131,7 @@ def cmd_sim(args) -> int:
     import json
     from dataclasses import replace
 
-    from .scenarios import SCENARIOS, monte_carlo, run, scenario
+    from .tools.scenarios import SCENARIOS, monte_carlo, run, scenario
 
     names = list(SCENARIOS) + ["F-NOM", "F-GESO"]
     if args.list or not args.scenario:
@@ -147,7 +147,7 @@ def cmd_sim(args) -> int:
         return 2
     out = FsPath(args.out_dir) / args.scenario
     out.mkdir(parents=True, exist_ok=True)
-    from .plots import have_matplotlib
+    from .tools.plots import have_matplotlib
 
     plot = args.plot and have_matplotlib()
     if args.scenario in ("F-NOM", "F-GESO"):
@@ -183,7 +183,7 @@ def cmd_sim(args) -> int:
                d_e_mean=m["d_e_after_transient"]["mean"], d_e_max=m["d_e_after_transient"]["max"],
                path_error_mean=m["path_error_after_transient"]["mean"], faults=m["n_faults"], **paths)
     if plot:
-        from .plots import plot_underactuated
+        from .tools.plots import plot_underactuated
 
         for f in plot_underactuated(out, res.series, sc.name):
             logs.event("plot_written", file=f)
@@ -193,7 +193,7 @@ def cmd_sim(args) -> int:
 def _sim_fully_actuated(args, out, plot) -> int:
     import json
 
-    from .fa_scenarios import run_fully_actuated
+    from .tools.fa_scenarios import run_fully_actuated
 
     variants = [(args.scenario, None)] if args.scenario == "F-NOM" else [("F-GESO", False), ("F-GESO", True)]
     metrics = {}
@@ -208,7 +208,7 @@ def _sim_fully_actuated(args, out, plot) -> int:
                    rms_attitude_error_rad=r.metrics["rms_attitude_error_rad_after_300s"],
                    wall_s=r.metrics["wall_time_s"])
         if plot:
-            from .plots import plot_fully_actuated
+            from .tools.plots import plot_fully_actuated
 
             for f in plot_fully_actuated(sub, r.series, key):
                 logs.event("plot_written", file=f)
@@ -270,7 +270,7 @@ def cmd_serve(args, sitl: bool = False) -> int:
     from .app import GainError, Service
     from .config import ConfigError
     from .link import Signing, SigningError, UdpLink
-    from .store import MissionStore
+    from .mission.store import MissionStore
 
     try:
         cfg = _service_config(args, sitl)
@@ -318,7 +318,7 @@ def cmd_serve(args, sitl: bool = False) -> int:
     signal.signal(signal.SIGTERM, stop)
     demo = None
     if getattr(args, "demo", False):
-        from .demo import DemoClient
+        from .tools.demo import DemoClient
 
         demo = DemoClient(svc, f"{link.address[0]}:{link.address[1]}")
         demo.start()

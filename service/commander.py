@@ -25,7 +25,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from .executor import ExecutionError, Executor
-from .geodesy import Home, geodetic_to_ned, ned_to_geodetic
+from .mission.geodesy import Home, geodetic_to_ned, ned_to_geodetic
 from .mission import MissionError
 from .protocol import Send, Status
 from .telemetry import Snapshot, Telemetry, home_position, mission_current

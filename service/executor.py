@@ -45,7 +45,7 @@ from ..control.estimator import EstimatorConfig, OffsetReference, shift_sigma
 from ..control.gains import u0_for_speed
 from ..planner.feeder import SampleFeeder
 from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target
-from .flightplan import FlightPlan, Leg, build_plan
+from .mission.flightplan import FlightPlan, Leg, build_plan
 from .mission import NAV_COMMANDS, MissionError, MissionItem
 
 __all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "Reacquired", "MissionLimits",

@@ -9,8 +9,9 @@ States, per ground station (``state(peer)``): ``idle``, ``uploading``,
 ``downloading`` and ``storing`` (an upload or clear complete, waiting for the
 service to say that the store write finished). At most one station uploads or
 stores at a time; any number download. Each station has one *last outcome*
-record (what its last upload or clear was answered with, kept ``ACK_MEMORY``
-seconds so that a repeated final item gets the same answer again); every new
+record (what its last upload or clear was answered with, so that a repeated
+final item gets the same answer again: a refusal for ``ACK_MEMORY`` seconds,
+ACCEPTED for as long as that mission is in force); every new
 transfer of that station (MISSION_COUNT, MISSION_WRITE_PARTIAL_LIST,
 MISSION_REQUEST_LIST, MISSION_CLEAR_ALL) clears it.
 
@@ -326,7 +327,10 @@ class MissionProtocol:
         del self.stations[victim.peer]
 
     def _remember(self, s: _Station, result: int, seq: int | None, opaque: int, now: float) -> None:
-        s.outcome = Outcome(result, seq, opaque, now + ACK_MEMORY)
+        # ACCEPTED is true for as long as that mission is in force (a station whose final ACK was lost
+        # may retry much later, e.g. after its own timeouts): never answer it with ERROR meanwhile
+        until = math.inf if result == mav.MAV_MISSION_ACCEPTED else now + ACK_MEMORY
+        s.outcome = Outcome(result, seq, opaque, until)
 
     # -- input -------------------------------------------------------------------
     def receive(self, msg, peer, now: float) -> list:
@@ -399,6 +403,8 @@ class MissionProtocol:
             if s.state == STORING:
                 return []  # the final item again: answered once the store write is done
             o = s.outcome
+            if o is not None and o.result == mav.MAV_MISSION_ACCEPTED and o.opaque_id != self.opaque_id:
+                o = s.outcome = None  # that mission is no longer in force
             if o is not None and now <= o.until:
                 if o.seq is None or o.seq == msg.seq:  # the GCS lost our answer: the same answer again
                     return [self._ack(s.peer, s.sysid, s.compid, o.result, opaque=o.opaque_id)]

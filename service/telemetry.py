@@ -15,7 +15,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from ..control.kinematics import rotation
-from .geodesy import Home, ned_to_geodetic
+from .mission.geodesy import Home, ned_to_geodetic
 
 __all__ = ["Snapshot", "Telemetry", "STREAM_BY_ID", "heartbeat", "mission_current", "home_position",
            "global_position", "MIN_INTERVAL_US", "MAX_INTERVAL_US"]

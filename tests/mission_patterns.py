@@ -17,8 +17,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from auvmission.planner import table_7_1
-from auvmission.service.geodesy import Home, geodetic_to_ned
-from auvmission.service.gcs import items_from_ned
+from auvmission.service.mission.geodesy import Home, geodetic_to_ned
+from auvmission.service.tools.gcs import items_from_ned
 from auvmission.service.mission import MissionItem
 
 HOME = Home(47.3977, 8.5456, 0.0)

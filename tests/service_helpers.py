@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from auvmission.service.gcs import GroundStation
+from auvmission.service.tools.gcs import GroundStation
 
 
 def free_udp_port() -> int:

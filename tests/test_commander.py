@@ -12,7 +12,7 @@ from auvmission.service.app import build_gains, statustext_chunks
 from auvmission.service.commander import AUTO, HOLD, MANUAL, Broadcast, Commander, PersistHome
 from auvmission.service.config import load_config
 from auvmission.service.executor import Executor, MissionLimits
-from auvmission.service.geodesy import geodetic_to_ned
+from auvmission.service.mission.geodesy import geodetic_to_ned
 from auvmission.service.protocol import Send, Status
 from auvmission.service.telemetry import Telemetry
 from auvmission.vehicle_sim import load_preset
@@ -141,7 +141,7 @@ def test_set_home_moves_the_frame_not_the_vehicle():
 
 
 def _geo(home, eta):
-    from auvmission.service.geodesy import ned_to_geodetic
+    from auvmission.service.mission.geodesy import ned_to_geodetic
     return ned_to_geodetic(home, *eta[:3])
 
 

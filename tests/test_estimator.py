@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
 from auvmission.control.estimator import EstimatorConfig, OffsetReference, StateEstimator
-from auvmission.service.scenarios import at_rate, run, scenario
+from auvmission.service.tools.scenarios import at_rate, run, scenario
 from auvmission.vehicle_sim import SimulationError, Simulator, load_preset
 from auvmission.vehicle_sim.environment import u_on_disturbance
 from auvmission.vehicle_sim.navigation import PROFILES, NavModel, profile

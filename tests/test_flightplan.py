@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from auvmission.service.flightplan import MAX_LEGS, build_plan
-from auvmission.service.geodesy import Home, geodetic_to_ned
+from auvmission.service.mission.flightplan import MAX_LEGS, build_plan
+from auvmission.service.mission.geodesy import Home, geodetic_to_ned
 from auvmission.service.mission import MissionError, MissionItem, has_home_item, validate_item
 
 HOME = Home(47.3977, 8.5456, 0.0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from auvmission.control.fully_actuated import GESO, ackermann, clutch, pd_gains, vertical_quintic
-from auvmission.service.fa_scenarios import VehicleModel, reference_9_1, run_fully_actuated
+from auvmission.service.tools.fa_scenarios import VehicleModel, reference_9_1, run_fully_actuated
 from auvmission.vehicle_sim import load_preset
 
 

@@ -64,16 +64,17 @@ def test_pattern_flies(tmp_path, name, with_home, current):
     assert "holding" not in " ".join(t for t in f.texts if "complete" not in t)
 
 
-def test_ardusub_autotest_mission_flies_and_surfaces(tmp_path):
-    """ArduPilot's own dive mission as MAVProxy's `wp load` sends it (home row included), with the
-    SITL home at its first way-point: NAV_LOITER_TURNS climbs on a 50 m helix, NAV_LAND surfaces."""
-    items = wpl_items(ARDUSUB / "sub_mission_short.txt")
+@pytest.mark.parametrize("name", ["sub_mission.txt", "sub_mission_short.txt"])
+def test_ardusub_autotest_mission_flies_and_surfaces(tmp_path, name):
+    """ArduPilot's own dive missions as MAVProxy's `wp load` sends them (home row included), with the
+    SITL home at the first way-point: NAV_LOITER_TURNS climbs on a 50 m helix, NAV_LAND surfaces."""
+    items = wpl_items(ARDUSUB / name)
     lat, lon = items[1].x, items[1].y
     s = ServiceProcess(tmp_path, "--set", f"home.lat={lat}", "--set", f"home.lon={lon}",
                        "--set", "sitl.start=[-5.0,0.0,45.0,0.0]", speedup=0)
     try:
         g = s.gcs()
-        f = fly(g, items, [(math.nan,) * 3] * 5, (0, 0, 0), SPEED, timeout=300.0, name="sub_mission_short")
+        f = fly(g, items, [(math.nan,) * 3] * 5, (0, 0, 0), SPEED, timeout=300.0, name=name)
         depth = None
         m = g.recv("GLOBAL_POSITION_INT", 5.0)
         if m is not None:

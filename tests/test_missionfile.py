@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from auvmission.service.cli import main
-from auvmission.service.geodesy import Home, geodetic_to_ned, ned_to_geodetic
-from auvmission.service.missionfile import MissionFileError, read_csv, read_mission, read_wpl, write_wpl
+from auvmission.service.mission.geodesy import Home, geodetic_to_ned, ned_to_geodetic
+from auvmission.service.mission.files import MissionFileError, read_csv, read_mission, read_wpl, write_wpl
 
 HOME = Home(47.3977, 8.5456, 488.0)
 
@@ -158,8 +158,8 @@ def test_qgc_plan_round_trip_and_errors(tmp_path):
     import json
 
     from auvmission.planner import table_7_1
-    from auvmission.service.gcs import items_from_ned
-    from auvmission.service.missionfile import Mission, read_plan, write_plan
+    from auvmission.service.tools.gcs import items_from_ned
+    from auvmission.service.mission.files import Mission, read_plan, write_plan
 
     m = Mission(items_from_ned(table_7_1()[:5], HOME, speed=0.8), HOME)
     f = tmp_path / "m.plan"
@@ -244,7 +244,7 @@ def test_plan_structure_errors_are_clear(tmp_path, text, msg, line):
 
 
 def read_plan_(f):
-    from auvmission.service.missionfile import read_plan
+    from auvmission.service.mission.files import read_plan
 
     return read_plan(f)
 

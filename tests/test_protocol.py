@@ -522,6 +522,7 @@ def test_fuzz_protocol_never_raises_and_only_uploads_or_clears_change_the_missio
     recent = []
     pending = None
     snap, final = {}, {}  # per station: mission at its REQUEST_LIST; last final answer to its upload
+    accepted = {}  # per station: the opaque id of its last accepted upload
     now, changes = 0.0, {"upload": 0, "clear": 0}
     for n in range(5000):
         now += rng.choice([0.001, 0.01, 0.05, 0.3, 2.0]) if rng.random() < 0.9 else rng.uniform(0, 10)
@@ -578,7 +579,11 @@ def test_fuzz_protocol_never_raises_and_only_uploads_or_clears_change_the_missio
                 elif t == "MISSION_ACK" and m.get_type() in ("MISSION_ITEM", "MISSION_ITEM_INT"):
                     if fresh or (was == "uploading" and p.state(peer) == "idle"):  # this answer ends the upload
                         final[peer] = a.msg.type
-                    elif a.msg.type in (mav.MAV_MISSION_ACCEPTED, mav.MAV_MISSION_OPERATION_CANCELLED):  # a repeated answer is the last final answer this station got, never another one
+                        if a.msg.type == mav.MAV_MISSION_ACCEPTED:
+                            accepted[peer] = p.opaque_id
+                    elif a.msg.type == mav.MAV_MISSION_ACCEPTED:  # repeated: true only while that upload is in force
+                        assert accepted.get(peer) == p.opaque_id, (accepted.get(peer), p.opaque_id)
+                    elif a.msg.type == mav.MAV_MISSION_OPERATION_CANCELLED:  # repeated: the last final answer it got
                         assert final.get(peer) == a.msg.type, (final.get(peer), a.msg.type)
                 elif t == "MISSION_ACK" and m.get_type() in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
                     final.pop(peer, None)
@@ -611,6 +616,8 @@ def test_fuzz_protocol_never_raises_and_only_uploads_or_clears_change_the_missio
             out = p.commit_result(ok, now, "disk full")
             _check_answers(out, peers, vehicle)
             final[by] = [a.msg.type for a in out if isinstance(a, Send)][0]
+            if ok:
+                accepted[by] = p.opaque_id
             if ok:
                 assert p.items == pending.items and [a.items for a in out if isinstance(a, MissionChanged)] == [
                     pending.items]

@@ -7,7 +7,7 @@ import pytest
 
 from auvmission.control import UnderactuatedGains
 from auvmission.control.sampled import DEFAULT_RATE_HZ, admissible_gains, check
-from auvmission.service.scenarios import run, scenario
+from auvmission.service.tools.scenarios import run, scenario
 from auvmission.vehicle_sim import load_preset
 
 L = load_preset().lumped()

@@ -11,7 +11,7 @@ and 1 cm (U-ON) margin, small against delta, so a wrong sign or a missing term
 import numpy as np
 import pytest
 
-from auvmission.service.scenarios import run, scenario
+from auvmission.service.tools.scenarios import run, scenario
 
 
 @pytest.fixture(scope="module")

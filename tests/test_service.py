@@ -12,8 +12,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 from auvmission.planner import table_7_1
-from auvmission.service.geodesy import Home, geodetic_to_ned
-from auvmission.service.gcs import GroundStation, UploadFailed, items_from_ned
+from auvmission.service.mission.geodesy import Home, geodetic_to_ned
+from auvmission.service.tools.gcs import GroundStation, UploadFailed, items_from_ned
 from auvmission.service.mission import MissionItem
 
 from service_helpers import ServiceProcess, free_udp_port
@@ -159,7 +159,7 @@ def svc_shared(tmp_path):
     s.stop()
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", [1])  # one real-UDP run; 120 seeded runs sans I/O: test_protocol_lossy.py
 def test_lossy_link_upload_completes_or_cancels_cleanly(svc_shared, seed):
     svc = svc_shared
     direct = svc.gcs()
@@ -359,7 +359,7 @@ def test_inadmissible_rate_and_gains_are_refused(tmp_path, capsys):
 
 
 def test_store_is_atomic_and_a_corrupt_file_is_moved_aside(tmp_path):
-    from auvmission.service.store import MissionStore
+    from auvmission.service.mission.store import MissionStore
 
     st = MissionStore(tmp_path / "m.json")
     items = tuple(mission(4))
@@ -377,7 +377,7 @@ def test_store_is_atomic_and_a_corrupt_file_is_moved_aside(tmp_path):
         import os
 
         if os.geteuid() != 0:  # root ignores directory permissions
-            from auvmission.service.store import StoreError
+            from auvmission.service.mission.store import StoreError
 
             with pytest.raises(StoreError):
                 MissionStore(ro / "m.json").save(items, HOME)

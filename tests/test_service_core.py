@@ -14,7 +14,7 @@ from auvmission.service.config import load_config
 from auvmission.service.link import UdpLink
 from auvmission.service.protocol import StoreMission
 from auvmission.service.sitl import SitlBackend
-from auvmission.service.store import MissionStore
+from auvmission.service.mission.store import MissionStore
 from auvmission.vehicle_sim import load_preset
 
 

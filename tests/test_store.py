@@ -1,4 +1,4 @@
-"""Mission store (service/store.py): atomic writes, and no file content or path stops the service."""
+"""Mission store (service/mission/store.py): atomic writes, and no file content or path stops the service."""
 
 import json
 import os
@@ -6,9 +6,9 @@ import os
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from auvmission.service.geodesy import Home
+from auvmission.service.mission.geodesy import Home
 from auvmission.service.mission import MissionItem
-from auvmission.service.store import MissionStore, StoreError
+from auvmission.service.mission.store import MissionStore, StoreError
 
 HOME = Home(47.3977, 8.5456, 488.0)
 
@@ -68,7 +68,7 @@ def test_a_wrong_item_is_reported_with_its_position(tmp_path):
 
 
 def test_two_corrupt_files_in_the_same_second_keep_both_copies(tmp_path, monkeypatch):
-    import auvmission.service.store as store
+    import auvmission.service.mission.store as store
 
     monkeypatch.setattr(store.time, "time", lambda: 1_700_000_000.25)
     f = tmp_path / "m.json"
@@ -82,7 +82,7 @@ def test_two_corrupt_files_in_the_same_second_keep_both_copies(tmp_path, monkeyp
 
 
 def test_a_failed_move_is_reported_as_failed(tmp_path, monkeypatch):
-    import auvmission.service.store as store
+    import auvmission.service.mission.store as store
 
     f = tmp_path / "m.json"
     f.write_text("null")
@@ -98,7 +98,7 @@ def test_a_failed_move_is_reported_as_failed(tmp_path, monkeypatch):
 
 
 def test_temp_file_removed_when_the_write_fails(tmp_path, monkeypatch):
-    import auvmission.service.store as store
+    import auvmission.service.mission.store as store
 
     f = tmp_path / "m.json"
     MissionStore(f).save(items(1), HOME)
@@ -133,7 +133,7 @@ def test_stale_temp_files_of_a_killed_writer_are_removed_at_start(tmp_path):
 
 
 def test_atomic_write_fsyncs_file_and_directory_and_renames(tmp_path, monkeypatch):
-    import auvmission.service.store as store
+    import auvmission.service.mission.store as store
 
     calls = []
     real_fsync, real_replace = os.fsync, os.replace

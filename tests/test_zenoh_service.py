@@ -114,3 +114,36 @@ def test_simulator_killed_mid_mission_is_a_reported_failsafe(tmp_path):
     finally:
         svc.stop()
         stop(sim)
+
+
+def test_the_service_publishes_telemetry_a_ros2_tool_can_decode(tmp_path):
+    """zenoh.telemetry_enabled with the in-process SITL: a separate subscriber (rosbags' CDR) receives
+    nav_msgs/Odometry from the running service at its configured rate, with the vehicle's state."""
+    from auvmission.service.zenoh import payloads as P
+    from auvmission.service.zenoh.keys import Keys
+    from auvmission.service.zenoh.session import open_session
+
+    port = free_tcp_port()
+    sub_s = open_session({"listen": f"tcp/127.0.0.1:{port}", "connect": ""})
+    ts = P.typestore()
+    got = []
+    sub = sub_s.declare_subscriber(Keys("fleet/auv1").odom,
+                                   lambda s: got.append(ts.deserialize_cdr(s.payload.to_bytes(), "nav_msgs/msg/Odometry")))
+    cfg = tmp_path / "tel.toml"
+    cfg.write_text(f'[sitl]\nstart = [3.0, 4.0, 5.0, 0.0]\n[zenoh]\ntelemetry_enabled = true\n'
+                   f'connect = "tcp/127.0.0.1:{port}"\n[zenoh.telemetry]\nodom = 10.0\n')
+    svc = ServiceProcess(tmp_path, "--config", str(cfg), speedup=1)
+    try:
+        svc.gcs()
+        t0 = time.monotonic()
+        while len(got) < 20 and time.monotonic() - t0 < 15:
+            time.sleep(0.1)
+        assert len(got) >= 20, svc.output()[-2000:]
+        p = got[-1].pose.pose.position
+        assert (p.x, p.y, p.z) == pytest.approx((3.0, 4.0, 5.0), abs=0.2)  # NED, the vehicle where it started
+        stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got[-10:]]
+        assert all(abs(d - 0.1) < 0.03 for d in (b - a for a, b in zip(stamps, stamps[1:])))  # 10 Hz vehicle time
+    finally:
+        svc.stop()
+        sub.undeclare()
+        sub_s.close()

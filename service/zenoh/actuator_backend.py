@@ -31,6 +31,7 @@ from .config import merged
 from .keys import Keys
 from .payloads import (ACTUATOR_CMD_TYPE, REJECT_REASONS, PayloadError, decode_nav_state, encode_actuator_cmd,
                        encoding)
+from .session import release
 
 __all__ = ["NavStateReceiver", "ZenohActuatorBackend", "command_payload"]
 
@@ -232,15 +233,7 @@ class ZenohActuatorBackend:
                                     self._last_cmd.step + 1, self._last_cmd.t, self._last_cmd.mode)
                 self._pub.put(command_payload(z))
         finally:
-            for name in ("_token", "_alive_sub", "_sub", "_pub"):
-                obj = getattr(self, name, None)
-                if obj is not None:
-                    try:
-                        obj.undeclare()
-                    except Exception:
-                        pass
-            if self._own:
-                self.session.close()
+            release(self, ("_token", "_alive_sub", "_sub", "_pub"), self.session if self._own else None)
 
     # -- diagnostics ------------------------------------------------------------------------
     @property

@@ -16,7 +16,7 @@ import json
 
 from .config import endpoints, merged
 
-__all__ = ["zenoh_config", "open_session"]
+__all__ = ["zenoh_config", "open_session", "release"]
 
 
 def zenoh_config(section: dict | None = None, role: str = "service"):
@@ -55,3 +55,17 @@ def open_session(section: dict | None = None, role: str = "service"):
     import zenoh
 
     return zenoh.open(zenoh_config(section, role))
+
+
+def release(owner, names, session=None) -> None:
+    """Undeclare ``owner``'s Zenoh entities named in ``names`` (those it has), then close ``session`` if
+    given (the owner opened it). Never raises: used on the way out."""
+    for name in names:
+        obj = getattr(owner, name, None)
+        if obj is not None:
+            try:
+                obj.undeclare()
+            except Exception:
+                pass
+    if session is not None:
+        session.close()

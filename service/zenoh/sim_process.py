@@ -48,6 +48,7 @@ from .config import merged
 from .keys import Keys
 from .payloads import (ACTUATOR_CMD_TYPE, NAV_STATE_TYPE, SIM_CLOCK_TYPE, PayloadError, decode_actuator_cmd,
                        decode_sim_clock, encode_nav_state, encode_sim_clock, encoding)
+from .session import release
 
 __all__ = ["SimProcess", "ZenohSimBackend", "load_sim_config", "make_simulator", "main"]
 
@@ -366,15 +367,7 @@ class ZenohSimBackend:
         if self._closed:
             return
         self._closed = True
-        for name in ("_token", "_alive_sub", "_clk_sub", "_sub", "_pub"):
-            obj = getattr(self, name, None)
-            if obj is not None:
-                try:
-                    obj.undeclare()
-                except Exception:
-                    pass
-        if self._own:
-            self.session.close()
+        release(self, ("_token", "_alive_sub", "_clk_sub", "_sub", "_pub"), self.session if self._own else None)
 
     @property
     def counters(self) -> dict:

@@ -17,7 +17,7 @@ import numpy as np
 
 from auvmission.control import BacksteppingController, SpiralPath, UnderactuatedGains
 from auvmission.control.ilos import ILOSController
-from auvmission.service.fa_scenarios import VehicleModel, reference_9_1
+from auvmission.service.tools.fa_scenarios import VehicleModel, reference_9_1
 from auvmission.control.fully_actuated import GESO, ComputedTorquePD
 from auvmission.vehicle_sim import Simulator, load_preset
 from auvmission.vehicle_sim.environment import u_off_disturbance

@@ -17,7 +17,7 @@ import multiprocessing as mp
 from dataclasses import replace
 from pathlib import Path
 
-from auvmission.service.scenarios import at_rate, run, scenario
+from auvmission.service.tools.scenarios import at_rate, run, scenario
 from auvmission.vehicle_sim.navigation import profile
 
 ROWS = [

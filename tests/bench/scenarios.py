@@ -14,8 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
-from auvmission.service.fa_scenarios import run_fully_actuated
-from auvmission.service.scenarios import SCENARIOS, monte_carlo, run
+from auvmission.service.tools.fa_scenarios import run_fully_actuated
+from auvmission.service.tools.scenarios import SCENARIOS, monte_carlo, run
 
 
 def fmt(x, nd=3):

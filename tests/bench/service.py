@@ -28,8 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from service_helpers import ServiceProcess  # noqa: E402
 
 from auvmission.planner import table_7_1  # noqa: E402
-from auvmission.service.geodesy import Home  # noqa: E402
-from auvmission.service.gcs import GroundStation, items_from_ned  # noqa: E402
+from auvmission.service.mission.geodesy import Home  # noqa: E402
+from auvmission.service.tools.gcs import GroundStation, items_from_ned  # noqa: E402
 
 HOME = Home(47.3977, 8.5456, 0.0)
 

@@ -29,7 +29,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from .geodesy import Home
-from .mission import MissionItem, validate_item
+from .items import MissionItem, validate_item
 
 __all__ = ["MissionStore", "StoreError"]
 

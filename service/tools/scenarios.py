@@ -34,12 +34,12 @@ from typing import Callable
 
 import numpy as np
 
-from ..control import BacksteppingController, Diagnostics, SpiralPath, UnderactuatedGains
-from ..planner import table_7_1
-from .feeder import WaypointFeeder
-from .vehicle import tau_limits
-from ..vehicle_sim import SimulationError, Simulator, load_preset
-from ..vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
+from ...control import BacksteppingController, Diagnostics, PlannedPath, SpiralPath, UnderactuatedGains
+from ...planner import table_7_1
+from ...planner.feeder import RawSamples, SampleFeeder
+from ..vehicle import tau_limits
+from ...vehicle_sim import SimulationError, Simulator, load_preset
+from ...vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
 
 __all__ = ["Scenario", "RunResult", "SCENARIOS", "run", "scenario", "monte_carlo", "path_distance", "at_rate",
            "tau_limits"]
@@ -79,8 +79,8 @@ def at_rate(sc: Scenario, rate_hz: float, h_plant: float | None = None) -> Scena
     """The scenario with the controller at rate_hz (ZOH), gains lowered to admissible ones
     (control.sampled.admissible_gains, as the service's build_gains does for k3 = auto) and the
     RK4 plant at h_plant (default min(h_plant, 1/rate))."""
-    from ..control.sampled import admissible_gains
-    from ..vehicle_sim import load_preset
+    from ...control.sampled import admissible_gains
+    from ...vehicle_sim import load_preset
 
     gains, _ = admissible_gains(sc.gains, load_preset(sc.preset).lumped(), rate_hz, sc.disturbance_bound)
     hc = 1.0 / rate_hz
@@ -119,11 +119,23 @@ class RunResult:
         return {"metrics": str(out / "metrics.json"), "series": str(out / "series.npz")}
 
 
+class _FedPath:
+    """The planned path of the dissertation's way-points, streamed into the window as sigma advances."""
+
+    def __init__(self, points, kind: str, window: int):
+        self.feeder = SampleFeeder(RawSamples(points), (), kind, window)
+        self.ref = PlannedPath(self.feeder.path, self.feeder.finished)
+
+    def update(self, sigma: float) -> None:
+        self.feeder.update(sigma)
+        self.ref.final = self.feeder.finished
+
+
 def _reference(sc: Scenario):
     if sc.path == "spiral":
         return SpiralPath(), None
     if sc.path == "table7.1":
-        feeder = WaypointFeeder(table_7_1()[: sc.n_waypoints], sc.planner, 7)
+        feeder = _FedPath(table_7_1()[: sc.n_waypoints], sc.planner, 7)
         return feeder.ref, feeder
     raise ValueError(f"unknown path {sc.path!r}")
 
@@ -132,7 +144,7 @@ def make_controller(sc: Scenario, lumped: dict, limits=None):
     if sc.controller == "backstepping":
         return BacksteppingController(sc.gains, lumped, sc.disturbance_bound, tau_limits=limits)
     if sc.controller == "ilos":
-        from ..control.ilos import ILOSController
+        from ...control.ilos import ILOSController
 
         return ILOSController.for_vehicle(lumped, sc.gains.speed, delta_speed=sc.gains.delta)
     raise ValueError(f"unknown controller {sc.controller!r}")
@@ -155,8 +167,8 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
     ref, feeder = _reference(sc)
     nav = est = None
     if sc.nav is not None:
-        from ..control.estimator import EstimatorConfig, OffsetReference, StateEstimator, shift_sigma
-        from ..vehicle_sim.navigation import NavModel
+        from ...control.estimator import EstimatorConfig, OffsetReference, StateEstimator, shift_sigma
+        from ...vehicle_sim.navigation import NavModel
 
         nav = NavModel(sc.nav, sc.nav_seed, sc.nav_jumps)
         cfg = sc.estimator

@@ -15,9 +15,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mav  # noqa: E402
 
-from .geodesy import Home, ned_to_geodetic  # noqa: E402
-from .mission import MissionItem  # noqa: E402
-from .protocol import item_to_message  # noqa: E402
+from ..mission.geodesy import Home, ned_to_geodetic  # noqa: E402
+from ..mission import MissionItem  # noqa: E402
+from ..protocol import item_to_message  # noqa: E402
 
 __all__ = ["GroundStation", "UploadFailed", "items_from_ned"]
 

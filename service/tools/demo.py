@@ -13,8 +13,8 @@ import threading
 
 from pymavlink.dialects.v20 import common as mav
 
-from ..planner import table_7_1
-from . import logs
+from ...planner import table_7_1
+from .. import logs
 from .gcs import GroundStation, UploadFailed, items_from_ned
 
 __all__ = ["DemoClient"]

@@ -30,7 +30,7 @@ from pathlib import Path as FsPath
 from pymavlink.dialects.v20 import common as mav
 
 from .geodesy import Home
-from .mission import MissionError, MissionItem, Waypoint, to_waypoints, validate_item
+from .items import MissionError, MissionItem, Waypoint, to_waypoints, validate_item
 
 __all__ = ["MissionFileError", "Mission", "read_wpl", "read_csv", "read_plan", "read_mission", "write_wpl", "write_plan"]
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mav
 
 from .geodesy import Home
-from .mission import MissionError, MissionItem, has_home_item, item_ned, validate_item
+from .items import MissionError, MissionItem, has_home_item, item_ned, validate_item
 
 __all__ = ["Leg", "SpeedChange", "FlightPlan", "build_plan", "MAX_LEGS"]
 

@@ -20,11 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.fully_actuated import GESO, ComputedTorquePD, vertical_quintic
-from ..planner import StreamingPlanner
-from ..vehicle_sim import Simulator, load_preset
-from ..vehicle_sim import model as vmodel
-from ..vehicle_sim.environment import f_geso_disturbance
+from ...control.fully_actuated import GESO, ComputedTorquePD, vertical_quintic
+from ...planner import StreamingPlanner
+from ...vehicle_sim import Simulator, load_preset
+from ...vehicle_sim import model as vmodel
+from ...vehicle_sim.environment import f_geso_disturbance
 
 __all__ = ["TABLE_9_1", "reference_9_1", "run_fully_actuated", "VehicleModel"]
 
@@ -111,7 +111,7 @@ def run_fully_actuated(name: str = "F-NOM", geso: bool | None = None, t_end: flo
     eta0 = eta_d[0] + (np.zeros(6) if eta0_error is None else np.asarray(eta0_error, float))
     nu0 = None
     if consistent_start:
-        from ..control.fully_actuated import J_inverse
+        from ...control.fully_actuated import J_inverse
 
         nu0 = J_inverse(eta_d[0]) @ (eta_d[1] - eta_d[0]) / T
     sim = Simulator(params, "euler", disturbance=dist, eta0=eta0, nu0=nu0)
