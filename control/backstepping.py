@@ -182,6 +182,12 @@ class Diagnostics:
 _BLOCK_IDX = np.array([1, 2, 0, 2, 0, 1, 0, 0, 1, 1, 2, 2, 0])  # which b_jk each block entry uses
 
 
+def rate_damping(nu, k: float) -> np.ndarray:
+    """The safe state of an underactuated torpedo (it cannot keep station): no thrust, roll, pitch and
+    yaw rates damped with gain k (N m s/rad). The law's fallback and the service's HOLD."""
+    return np.array([0.0, 0.0, 0.0, -k * nu[3], -k * nu[4], -k * nu[5]])
+
+
 class BacksteppingController:
     """The underactuated controller of section 5.6 with projection bounds from nominal values.
 
@@ -235,11 +241,9 @@ class BacksteppingController:
 
     # ------------------------------------------------------------------------
     def _fallback(self, nu, state: AdaptiveState, diag: Diagnostics, reason: str):
-        kf = self.gains.fallback_rate_gain
         diag.fault = reason
         diag.sigma_dot = 0.0
-        tau = np.array([0.0, 0.0, 0.0, -kf * nu[3], -kf * nu[4], -kf * nu[5]])
-        return tau, state, diag
+        return rate_damping(nu, self.gains.fallback_rate_gain), state, diag
 
     def step(self, t: float, eta, nu, state: AdaptiveState, ref, h: float):
         g = self.gains

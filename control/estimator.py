@@ -87,10 +87,11 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
+from .kinematics import wrap
+
 __all__ = ["EstimatorConfig", "StateEstimator", "KINDS", "shift_sigma", "OffsetReference"]
 
 KINDS = ("exact", "hold", "predictor")
-TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -116,8 +117,6 @@ class EstimatorConfig:
                 raise ValueError(f"estimator {nm} must be > 0")
 
 
-def _wrap(a: float) -> float:
-    return math.remainder(a, TWO_PI)
 
 
 def shift_sigma(ref, sigma: float, delta) -> float:
@@ -279,7 +278,7 @@ class StateEstimator:
         xp = list(self._propagate(self._xa, self._ta, tm))
         dt = tm - self._ta
         e = [a - b for a, b in zip(z, xp)]
-        e[3], e[5] = _wrap(e[3]), _wrap(e[5])
+        e[3], e[5] = wrap(e[3]), wrap(e[5])
         en = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if getattr(s, "fix", False) or en > c.jump_gate_m:
             xp[0], xp[1], xp[2] = z[0], z[1], z[2]  # snap; the caller shifts the reference
@@ -301,7 +300,7 @@ class StateEstimator:
         ka = 1.0 - math.exp(-dt / c.T_attitude)
         for i in (3, 4, 5):
             xp[i] += ka * e[i]
-        xp[3], xp[5] = _wrap(xp[3]), _wrap(xp[5])
+        xp[3], xp[5] = wrap(xp[3]), wrap(xp[5])
         d = list(self._d)
         wmax = c.w_dt_max / dt  # the discrete observer is stable with margin only for w dt small
         wv, wr = min(c.w_velocity, wmax), min(c.w_rates, wmax)
@@ -338,7 +337,7 @@ class StateEstimator:
             t = seg_end
             if t_next <= t + 1e-12:
                 i += 1
-        return x[:3] + (_wrap(x[3]), x[4], _wrap(x[5])) + x[6:]
+        return x[:3] + (wrap(x[3]), x[4], wrap(x[5])) + x[6:]
 
     def _rk4(self, x, tau, h):
         rhs, d = self._rhs, self._d

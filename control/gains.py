@@ -15,7 +15,7 @@ from dataclasses import replace
 from .backstepping import UnderactuatedGains
 from .sampled import admissible_gains, check
 
-__all__ = ["GainError", "gains_for_rate", "u0_for_speed"]
+__all__ = ["GainError", "gains_for_rate", "u0_for_speed", "holding"]
 
 
 class GainError(ValueError):
@@ -27,13 +27,18 @@ def u0_for_speed(speed: float, gains: UnderactuatedGains) -> float:
     return speed * math.exp(gains.speed.u3 * gains.delta)
 
 
+def holding(gains: UnderactuatedGains, speed: float) -> UnderactuatedGains:
+    """``gains`` with the speed profile set to hold ``speed`` (its transient and u3* kept)."""
+    return replace(gains, speed=replace(gains.speed, u0=u0_for_speed(speed, gains)))
+
+
 def gains_for_rate(lumped: dict, rate_hz: float, *, speed: float, delta: float, k1: float, c_u: float, k2, k3,
                    disturbance_bound) -> tuple[UnderactuatedGains, str]:
     """The section 7.1.2 gains with the given overrides, admissible at ``rate_hz``; and the report."""
     base = UnderactuatedGains.u_on()
     auto = k3 == "auto"
     g = replace(base, delta=delta, k1=k1, c_u=c_u, K2=tuple(k2), K3=base.K3 if auto else tuple(float(k) for k in k3))
-    g = replace(g, speed=replace(base.speed, u0=u0_for_speed(speed, g)))
+    g = holding(g, speed)
     rep = check(g, lumped, rate_hz, disturbance_bound)
     if rep.admissible:
         return g, rep.explain()

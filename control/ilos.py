@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backstepping import Diagnostics
-from .kinematics import rotation
+from .kinematics import rotation, wrap
 from .reference import SpeedProfile
 
 __all__ = ["ILOSGains", "ILOSState", "ILOSController"]
@@ -55,8 +55,6 @@ class ILOSState:
     u_int: float = 0.0
 
 
-def _wrap(a: float) -> float:
-    return math.remainder(a, 2.0 * math.pi)
 
 
 class ILOSController:
@@ -119,7 +117,7 @@ class ILOSController:
                 u_ref *= math.sqrt(srem / g.taper_distance)
         eu = u_ref - u
         tau_u = self.m1 * (g.surge_bandwidth * eu + g.surge_ki * state.u_int) + L["d1"] * u + L["d_u"] * abs(u) * u
-        e_th, e_psi = th - theta_d, _wrap(psi - psi_d)
+        e_th, e_psi = th - theta_d, wrap(psi - psi_d)
         tau_q = -self.kq_p * e_th - self.kq_d * q + L["alpha_g"] * st
         tau_r = -self.kr_p * e_psi - self.kr_d * r
         tau_p = -g.roll_kp * phi - g.roll_kd * p + L["alpha_g"] * sf * ct

@@ -1,4 +1,4 @@
-"""The body -> NED rotation J1 (3.2, FIX-1) on scalars, for the controllers' hot paths.
+"""The body -> NED rotation J1 (3.2, FIX-1) and angle wrapping on scalars, for the controllers' hot paths.
 
 vehicle_sim has its own (vectorised, and generated) forms; control/ does not
 depend on vehicle_sim, and small numpy arrays would cost more than the law.
@@ -6,9 +6,9 @@ depend on vehicle_sim, and small numpy arrays would cost more than the law.
 
 from __future__ import annotations
 
-from math import cos, sin
+from math import cos, pi, remainder, sin
 
-__all__ = ["rotation"]
+__all__ = ["rotation", "wrap"]
 
 
 def rotation(phi: float, theta: float, psi: float) -> tuple:
@@ -17,3 +17,8 @@ def rotation(phi: float, theta: float, psi: float) -> tuple:
     return (cp * ct, sf * st * cp - sp * cf, sp * sf + st * cp * cf,
             sp * ct, cp * cf + sf * st * sp, st * sp * cf - cp * sf,
             -st, sf * ct, cf * ct)
+
+
+def wrap(a: float) -> float:
+    """An angle in [-pi, pi]."""
+    return remainder(a, 2.0 * pi)

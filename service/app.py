@@ -25,6 +25,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from ..control.backstepping import rate_damping
 from ..control.gains import GainError, gains_for_rate
 from ..vehicle_sim import Allocation
 from . import logs
@@ -347,8 +348,7 @@ class Service:
                 tau = np.zeros(6)
         elif cmd.mode == HOLD and cmd.armed:
             # an underactuated torpedo cannot keep station: no thrust, level the vehicle
-            k = self.executor.base_gains.fallback_rate_gain
-            tau = np.array([0.0, 0.0, 0.0, -k * nu[3], -k * nu[4], -k * nu[5]])
+            tau = rate_damping(nu, self.executor.base_gains.fallback_rate_gain)
         self.step_count += 1
         self.nav.command(self.t, tau)
         try:

@@ -42,7 +42,7 @@ import numpy as np
 from ..control import BacksteppingController, PlannedPath, UnderactuatedGains
 from ..control.backstepping import AdaptiveState
 from ..control.estimator import EstimatorConfig, OffsetReference, shift_sigma
-from ..control.gains import u0_for_speed
+from ..control.gains import holding
 from ..planner.feeder import SampleFeeder
 from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target
 from .mission.flightplan import FlightPlan, Leg, build_plan
@@ -189,9 +189,8 @@ class Executor:
             raise ExecutionError(f"cannot plan the mission: {e}") from e
         self.path_ref = PlannedPath(self.feeder.path)
         self.ref = self.path_ref if self.offsets is None else OffsetReference(self.path_ref, self.offsets)
-        gains = replace(self.base_gains, speed=replace(self.base_gains.speed, u0=u0_for_speed(self.speed,
-                                                                                             self.base_gains)))
-        self.ctrl = BacksteppingController(gains, self.lumped, self.bound, self.tau_limits)
+        self.ctrl = BacksteppingController(holding(self.base_gains, self.speed), self.lumped, self.bound,
+                                           self.tau_limits)
         fresh = self.ctrl.initial_state(0.0, 0.0)  # estimates start at the nominal values
         self.state = fresh if keep is None else replace(keep, sigma=0.0)
         self.t0 = t
@@ -212,8 +211,7 @@ class Executor:
     def _apply_speed(self, speed: float | None) -> None:
         self.speed = self.default_speed if speed is None else speed
         if self.running:
-            u0 = u0_for_speed(self.speed, self.base_gains)
-            self.ctrl.gains = replace(self.ctrl.gains, speed=replace(self.ctrl.gains.speed, u0=u0))
+            self.ctrl.gains = holding(self.ctrl.gains, self.speed)
 
     def set_speed(self, speed: float) -> None:
         """DO_CHANGE_SPEED as a command: the held speed from now on."""

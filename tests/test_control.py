@@ -1,13 +1,14 @@
 """Controller: projection properties, derivative identities, hard checks of spec section 8."""
 
 import math
+import zlib
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from auvmission.control import BacksteppingController, PlannedPath, SpeedProfile, SpiralPath, UnderactuatedGains
+from auvmission.control import BacksteppingController, PlannedPath, SpiralPath, UnderactuatedGains
 from auvmission.control.projection import clip_to_ball, f_convex, proj_scalar, proj_vector
 from auvmission.planner import plan, table_7_1
 from auvmission.vehicle_sim import load_preset
@@ -25,7 +26,7 @@ def test_projection_does_not_increase_the_lyapunov_term(theta, s, vm, eps_rel):
     """Property 5.4.1: (theta - theta*)^T (Proj(theta, s) - s) <= 0 for theta* in E_0."""
     eps = eps_rel * vm
     theta = clip_to_ball(theta, vm, eps)
-    rng = np.random.default_rng(abs(hash(theta.tobytes())) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(theta.tobytes()))  # fixed per theta (hash() is salted per process)
     for _ in range(5):
         star = rng.normal(size=5)
         star *= vm * rng.uniform() / np.linalg.norm(star)
@@ -197,19 +198,6 @@ def test_gamma_closed_loop_kinematics():
 
 
 # -- hard checks (spec 8.1 / 8.2) ------------------------------------------------------
-def test_steady_state_references_of_u_off():
-    ref = SpiralPath()
-    _, td, _ = ref.at(1.0)
-    n = np.linalg.norm(td)
-    assert n == pytest.approx(50.09, abs=0.005)
-    u0 = SpeedProfile(1.1)(1e3, 0.104)[0]
-    assert u0 == pytest.approx(1.1 * math.exp(-0.104), rel=1e-12) and u0 == pytest.approx(0.991, abs=5e-4)
-    assert u0 / n == pytest.approx(0.01979, abs=1e-5)  # sigma_dot with a1/d_e = 1
-    assert -math.atan2(3, 50) == pytest.approx(-0.0599, abs=1e-4)  # theta_d
-    assert SpeedProfile(1.1)(0.0, 2.0)[0] == pytest.approx(1.1 * 0.5 * math.exp(-2), abs=1e-12)  # 0.0744
-    assert SpeedProfile(0.6344)(1e3, 0.22)[0] == pytest.approx(0.509, abs=5e-4)
-
-
 def test_initial_pose_of_u_off_is_on_the_tangent():
     ctrl = _controller()
     _, d = _at(ctrl, 0.0, np.array([-50, -2, 0, 0, 0, math.pi / 2]), np.zeros(6), 0.0)

@@ -1,6 +1,6 @@
 """remus100 against Fossen's published model (PythonVehicleSimulator, commit c717e073).
 
-Oracles: ../shared/reference/remus100-{coast,thrust_from_rest,rudder_step}.csv,
+Oracles: tests/reference/remus100-{coast,thrust_from_rest,rudder_step}.csv,
 Fossen's own outputs (forward Euler, h = 0.01 s, rows every 0.1 s), and the
 commanded actuator inputs beside them. Our model replays the same commands
 (RK4, dt = 0.02 s) from the same initial velocity and actuator states.
@@ -24,7 +24,7 @@ import pytest
 from auvmission.service.cli import main
 from auvmission.vehicle_sim.replay import STATE_COLUMNS, manoeuvre, replay
 
-REF = Path(__file__).resolve().parents[2] / "shared" / "reference"
+REF = Path(__file__).resolve().parent / "reference"  # copied from the project's shared/reference (README there)
 CASES = ["coast", "thrust_from_rest", "rudder_step"]
 
 

@@ -13,7 +13,7 @@ from auvmission.service.mission import MissionError, MissionItem, has_home_item,
 HOME = Home(47.3977, 8.5456, 0.0)
 REL = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 LOCAL = mav.MAV_FRAME_LOCAL_NED
-ARDUSUB = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ardusub"
+ARDUSUB = Path(__file__).resolve().parent / "reference" / "ardusub"
 
 
 def wp(seq, x, y, z, cmd=mav.MAV_CMD_NAV_WAYPOINT, p1=0.0, p2=0.0, p3=0.0, frame=LOCAL):

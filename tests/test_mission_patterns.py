@@ -25,7 +25,7 @@ from test_flightplan import wpl_items
 ACCEPT = 2.0
 TOL = 0.6
 SPEED = 0.6344
-ARDUSUB = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ardusub"
+ARDUSUB = Path(__file__).resolve().parent / "reference" / "ardusub"
 
 CASES = [  # the whole matrix (every pattern with and without the home item, currents from 4 sides): bench/missions.py
     ("lawnmower-30x5", False, None),  # legs 5 m apart: closer than 2 R_min, bulb turns

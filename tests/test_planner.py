@@ -139,12 +139,29 @@ def test_state_recursion_contracts(kind):
 
 
 @pytest.mark.parametrize("kind,w,size", [("bspline", 4, 15), ("bspline", 7, 30), ("quintic", 4, 18)])
-def test_window_matrix_is_constant_and_factored_once(kind, w, size):
+def test_window_matrix_is_constant_and_factored_once(kind, w, size, monkeypatch):
+    """The window system in segment-local coordinates depends on W only: a mission of 300 way-points
+    (windows at sigma 0 .. 300, i.e. where the printed absolute-sigma form changes with sigma_j) runs on
+    exactly one LU factorisation, and its result equals solving the constant system per window."""
+    import scipy.linalg
+
+    from auvmission.planner import StreamingPlanner
+
     sch = scheme_for(kind)
     A, S = sch.system(w)
-    assert A.shape == (size, size)
-    assert sch.operator(w) is sch.operator(w)  # cached, not recomputed per window
-    assert np.linalg.matrix_rank(A) == size
+    assert A.shape == (size, size) and np.linalg.matrix_rank(A) == size
+    assert np.allclose(sch.operator(w), np.linalg.solve(A, S), rtol=1e-10, atol=1e-12)
+    type(sch).operator.cache_clear()
+    type(sch).first_segment_op.cache_clear()
+    calls = []
+    real = scipy.linalg.lu_factor
+    monkeypatch.setattr(scipy.linalg, "lu_factor", lambda M, *a, **k: calls.append(M.shape) or real(M, *a, **k))
+    rng = np.random.default_rng(7)
+    p = StreamingPlanner(kind, w)
+    for q in np.cumsum(rng.uniform(1.0, 10.0, (300, 3)), axis=0):
+        p.push(q)
+    p.finish()
+    assert calls.count((size, size)) == 1, calls
 
 
 def test_reproduces_psi_f_of_appendix_9():

@@ -8,6 +8,8 @@ and 1 cm (U-ON) margin, small against delta, so a wrong sign or a missing term
 (which shifts d_e by centimetres or diverges) fails.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -22,6 +24,20 @@ def u_off():
 @pytest.fixture(scope="module")
 def u_on():
     return run(scenario("U-ON"), t_end=160.0)
+
+
+def test_u_off_steady_state_is_the_one_the_law_predicts(u_off):
+    """On the spiral (7.1) |p_d'| = sqrt(50^2 + 3^2) = 50.09 m/rad, so (5.139) with a_1/d_e -> 1 gives
+    sigma_dot = u0 / 50.09; the path descends 3 m per 50 m, so the vehicle pitches at -atan(3/50) =
+    -0.0599 rad with w ~ 0, and the surge loop holds u at u0 (u~ -> 0). Tolerances: 1 % on sigma_dot and
+    u (the residual a_1/d_e and v, w of the settled run), 5 mrad on pitch (eta_gamma < 0.05 rad is checked
+    below and the pitch error is a fraction of it)."""
+    s = u_off.series
+    after = s["t"] >= 100
+    n = math.hypot(50.0, 3.0)
+    assert np.mean(s["sigma_dot"][after]) * n == pytest.approx(np.mean(s["u0"][after]), rel=0.01)
+    assert np.mean(s["eta"][after, 4]) == pytest.approx(-math.atan2(3.0, 50.0), abs=0.005)
+    assert np.mean(s["nu"][after, 0]) == pytest.approx(np.mean(s["u0"][after]), rel=0.01)
 
 
 def test_u_off_settles_in_the_band_around_delta(u_off):

@@ -9,7 +9,7 @@ derivative; the force is held constant over the step by the caller (ZOH).
 
 from __future__ import annotations
 
-__all__ = ["INTEGRATORS", "ARRAY_INTEGRATORS", "ORDER", "euler", "bs3", "rk4"]
+__all__ = ["INTEGRATORS", "ARRAY_INTEGRATORS", "euler", "bs3", "rk4"]
 
 
 def euler(f, t, x, h):
@@ -36,7 +36,6 @@ def rk4(f, t, x, h):
 
 
 INTEGRATORS = {"euler": euler, "ode1": euler, "bs3": bs3, "ode3": bs3, "rk4": rk4}
-ORDER = {"euler": 1, "bs3": 3, "rk4": 4}
 
 
 # The same schemes on one stacked numpy array (the batch path: one operation per stage
