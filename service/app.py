@@ -178,26 +178,31 @@ class Service:
         if self.peers:
             self.link.send_many(msg, list(self.peers))  # packed once for every station
 
-    def status(self, severity: int, text: str) -> None:
+    def status(self, severity: int, text: str, peer=None) -> None:
+        """A STATUSTEXT to every station, or to ``peer`` only (a refusal of its own request)."""
         now = self.clock()
-        if now - self._texts.get(text, -1e9) < REPEAT_TEXT_S:
+        if now - self._texts.get((text, peer), -1e9) < REPEAT_TEXT_S:
             return  # the same text again within a second (e.g. a flood of refused requests): once is enough
         if len(self._texts) > 256:
             self._texts.clear()
-        self._texts[text] = now
+        self._texts[(text, peer)] = now
         logs.event("statustext", logging.WARNING if severity <= mav.MAV_SEVERITY_WARNING else logging.INFO, text=text)
         self._text_id = self._text_id % 65535 + 1
         for m in statustext_chunks(severity, text, self._text_id):
-            self.broadcast(m)
+            if peer is None:
+                self.broadcast(m)
+            else:
+                self.link.send(m, peer)
 
-    def _apply(self, actions) -> None:
+    def _apply(self, actions, reply_to=None) -> None:
+        """Carry out the rooms' actions; warnings answering ``reply_to``'s own request go to it alone."""
         for a in actions:
             if isinstance(a, Send):
                 self.link.send(a.msg, a.peer)
             elif isinstance(a, Broadcast):
                 self.broadcast(a.msg)
             elif isinstance(a, Status):
-                self.status(a.severity, a.text)
+                self.status(a.severity, a.text, reply_to if a.severity == mav.MAV_SEVERITY_WARNING else None)
             elif isinstance(a, StoreMission):
                 self._store_mission(a)
             elif isinstance(a, MissionChanged):
@@ -274,13 +279,13 @@ class Service:
                 self.peers[peer] = now
             return
         if name.startswith("MISSION_"):
-            self._apply(self.protocol.receive(msg, peer, now))
+            self._apply(self.protocol.receive(msg, peer, now), peer)
         elif name in ("COMMAND_LONG", "COMMAND_INT"):
             if msg.target_system in (0, self.sysid) and msg.target_component in (0, self.compid):
-                self._apply(self.commander.command(msg, peer))
+                self._apply(self.commander.command(msg, peer), peer)
         elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             if msg.target_system in (0, self.sysid):
-                self._apply(self.commander.param(msg, peer))
+                self._apply(self.commander.param(msg, peer), peer)
 
     # -- telemetry ----------------------------------------------------------------------
     def snapshot(self) -> Snapshot:

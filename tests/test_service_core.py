@@ -201,3 +201,17 @@ def test_a_mission_flown_on_navigation_output_through_the_estimator(tmp_path, pr
         assert s.nav.est.samples > 0
     finally:
         s.shutdown()
+
+
+def test_a_refusal_goes_to_the_station_that_asked_not_to_everyone(svc):
+    other = ("127.0.0.1", 10)
+    svc.peers[other] = 0.0
+    sent_to = []
+    real = svc.link.send
+    svc.link.send = lambda msg, peer: (sent_to.append((msg.get_type(), peer)), real(msg, peer))
+    cmd = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 2.0, 0, 0, 0, 0, 0, 0)
+    cmd._header = mav.MAVLink_header(cmd.id, srcSystem=255, srcComponent=190)
+    asker = ("127.0.0.1", 9)
+    svc.handle(cmd, asker, 0.0)
+    texts = [p for t, p in sent_to if t == "STATUSTEXT"]
+    assert texts == [asker] and ("COMMAND_ACK", asker) in sent_to  # the other station hears nothing of it
