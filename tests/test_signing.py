@@ -466,32 +466,97 @@ def test_signing_off_keeps_the_old_interface(tmp_path):
 
 
 def test_end_to_end_signed_service(tmp_path):
-    from auvmission.service.config import DEFAULTS
-
-    if "signing" not in DEFAULTS["mavlink"]:
-        pytest.skip("the service does not read mavlink.signing yet (security_config not merged into "
-                    "service/config.py, UdpLink not given Signing.from_config in cli.py)")
+    """The real service with signing = "require": a signed station uploads, arms and starts; the same
+    from an unsigned station, from a station with the wrong key, and replayed frames of the signed one
+    change nothing (mission, arm state) and get no answer."""
     from service_helpers import ServiceProcess, free_udp_port
+
+    from auvmission.service.tools.gcs import items_from_ned
+    from test_service import HOME
 
     key = tmp_path / "signing.key"
     keygen(key, passphrase="e2e-passphrase")
     port = free_udp_port()
     svc = ServiceProcess(tmp_path, "--set", "mavlink.signing=\"require\"", "--set", f"mavlink.signing_key=\"{key}\"",
                          "--set", f"mavlink.signing_state=\"{tmp_path / 'sig.json'}\"", port=port)
+    target = ("127.0.0.1", port)
+
+    def heartbeats(st):
+        return [m for m in st.received if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
+
+    def armed(st):
+        st.received.clear()
+        st.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+        st.poll(1.2)
+        return bool(heartbeats(st)[-1].base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def upload(st, items):
+        """A whole upload driven by the vehicle's requests; the final MISSION_ACK type, or None."""
+        st.received.clear()
+        st.send(mav.MAVLink_mission_count_message(1, 1, len(items), 0))
+        for _ in range(40):
+            st.poll(0.1)
+            for m in st.received:
+                if m.get_type() == "MISSION_REQUEST_INT":
+                    it = items[m.seq]
+                    st.send(mav.MAVLink_mission_item_int_message(1, 1, it.seq, it.frame, it.command, 0, 1, 0, 0, 0, 0,
+                                                                 round(it.x * 1e7), round(it.y * 1e7), it.z, 0))
+                elif m.get_type() == "MISSION_ACK":
+                    return m.type
+            st.received.clear()
+        return None
+
+    def mission_count(st):
+        st.received.clear()
+        st.send(mav.MAVLink_mission_request_list_message(1, 1, 0))
+        st.poll(0.8)
+        counts = [m.count for m in st.received if m.get_type() == "MISSION_COUNT"]
+        st.send(mav.MAVLink_mission_ack_message(1, 1, 0, 0))
+        return counts[-1] if counts else None
+
+    class ClockStation(Station):
+        """Signs with the wall clock, as ground stations do (the base class keeps its start time and
+        counts up, which a vehicle rightly treats as a lagging clock after long silences)."""
+
+        def frame(self, msg):
+            self.enc.signing.timestamp = max(self.enc.signing.timestamp, mavlink_timestamp())
+            return super().frame(msg)
+
     try:
-        g = Station(("127.0.0.1", port), key=key_from_passphrase("e2e-passphrase"))
-        u = Station(("127.0.0.1", port), key=None, sysid=254)
+        g = ClockStation(target, key=key_from_passphrase("e2e-passphrase"))
+        u = Station(target, key=None, sysid=254)
+        w = ClockStation(target, key=key_from_passphrase("not-the-passphrase"), sysid=253)
         end = time.monotonic() + 20
-        while time.monotonic() < end and not any(m.get_type() == "HEARTBEAT" for m in g.received):
+        while time.monotonic() < end and not heartbeats(g):
             g.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
             g.poll(0.3)
-        assert any(m.get_type() == "HEARTBEAT" for m in g.received), svc.output()
-        u.send(arm())
-        g.send(arm())
+        assert heartbeats(g), svc.output()
+        items = items_from_ned([(10.0 * k + 10, 0.0, 3.0) for k in range(3)], HOME)
+        for bad in (u, w):  # unsigned, wrong key: nothing answered, nothing changed
+            assert upload(bad, items) is None
+            bad.send(arm())
+            bad.poll(0.5)
+            assert not [m for m in bad.received if m.get_type() == "COMMAND_ACK"]
+        assert mission_count(g) == 0 and not armed(g), svc.output()[-1500:]
+        assert upload(g, items) == mav.MAV_MISSION_ACCEPTED and mission_count(g) == 3
+        g.received.clear()
+        captured = g.send(arm())
         g.poll(1.0)
-        u.poll(0.3)
         acks = [m for m in g.received if m.get_type() == "COMMAND_ACK"]
-        assert acks and acks[0].result == mav.MAV_RESULT_ACCEPTED
-        assert not [m for m in u.received if m.get_type() == "COMMAND_ACK"]
+        assert acks and acks[0].result == mav.MAV_RESULT_ACCEPTED and armed(g)
+        g.received.clear()
+        g.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0))
+        g.poll(1.0)
+        assert not armed(g)
+        g.received.clear()
+        g.raw(captured)  # the signed ARM, replayed: its timestamp is old now
+        g.poll(0.8)
+        assert not [m for m in g.received if m.get_type() == "COMMAND_ACK"] and not armed(g)
+        start = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        g.send(start)
+        g.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0))
+        g.poll(1.0)
+        results = {m.command: m.result for m in g.received if m.get_type() == "COMMAND_ACK"}
+        assert results.get(mav.MAV_CMD_MISSION_START) == mav.MAV_RESULT_ACCEPTED, results
     finally:
         svc.stop()

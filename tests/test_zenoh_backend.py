@@ -170,7 +170,7 @@ def test_malformed_nav_state_rejected_counted_state_unaffected():
             pub.put(rng.bytes(124))
         assert wait_until(lambda: b.counters["received"] >= b.counters["accepted"] + len(bad) + flood, 3.0)
         c = b.counters
-        assert c["accepted"] == acc0
+        assert c["accepted"] - acc0 <= 1  # none of the bad ones; at most the good sample's last copy, in flight
         r = c["rejected"]
         assert r["size"] >= 2 and r["version"] >= 1 and r["nan"] >= 1 and r["old"] == 1
         assert c["rejected_total"] == len(bad) + flood

@@ -45,9 +45,10 @@ def stop(p):
             p.wait(5)
 
 
-def fly(svc):
+def fly(svc, items=None):
+    """Upload (PTS by default), arm, start; [(seq, vehicle ms when reached)] and the final position."""
     g = svc.gcs()
-    g.upload(mission_items(PTS))
+    g.upload(items if items is not None else mission_items(PTS))
     assert g.arm() == 0 and g.mission_start() == 0
     reached, pos = [], None
     while True:

@@ -2,7 +2,8 @@
 
     python tests/bench/missions.py [--only NAME ...] [--jobs 2]
 
-Per pattern: completion, items reached in order, worst reach distance (m from the
+Per pattern (with and without the home item, in a 0.3 m/s current from four sides with the U-ON
+disturbances, and on the "dvl-ins" navigation profile through the state estimator): completion, items reached in order, worst reach distance (m from the
 item when MISSION_ITEM_REACHED was sent), metres flown / sum of straight legs,
 time / (legs / speed), re-acquisitions, wall time. Each row is one service process
 (SITL, --speedup 0) with the vehicle at the origin heading north (the Table 7.1
@@ -29,14 +30,17 @@ CURRENTS = {"north": (0.3, 0.0, 0.0), "east": (0.0, 0.3, 0.0), "south": (-0.3, 0
 def cases():
     for name in PATTERNS:
         for home in (False, True):
-            yield name, home, None
+            yield name, home, None, None
     for name in ("lawnmower-100x20", "lawnmower-60x10", "lawnmower-30x5", "random-3d-a", "random-3d-b"):
         for cur in CURRENTS:
-            yield name, False, cur
+            yield name, False, cur, None
+    for name in ("lawnmower-60x10", "box-depth-steps", "zigzag-150", "yoyo-short", "steep-dive", "random-3d-a",
+                 "out-and-back", "table-7.1"):
+        yield name, False, None, "dvl-ins"
 
 
 def run(case):
-    name, home, cur = case
+    name, home, cur, nav = case
     start = START_OF.get(name, START)
     pts = PATTERNS[name]()
     with tempfile.TemporaryDirectory() as d:
@@ -44,6 +48,8 @@ def run(case):
         if cur:
             c = CURRENTS[cur]
             extra += ["--set", f"sitl.current=[{','.join(map(str, c))}]", "--disturbance", "u-on"]
+        if nav:
+            extra += ["--nav", nav]
         s = ServiceProcess(Path(d), *extra, speedup=0)
         try:
             f = fly(s.gcs(), mission_items(pts, home), pts, start, SPEED, timeout=900.0, name=name)
@@ -58,14 +64,14 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args()
     todo = [c for c in cases() if not a.only or c[0] in a.only]
-    print("| pattern | home item | current 0.3 m/s + U-ON | complete | in order | worst reach (m) | flown / legs |"
-          " time / (legs / speed) | re-acquisitions | wall (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| pattern | home item | current 0.3 m/s + U-ON | navigation | complete | in order | worst reach (m) |"
+          " flown / legs | time / (legs / speed) | re-acquisitions | wall (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     with ThreadPoolExecutor(a.jobs) as ex:
-        for (name, home, cur), f in ex.map(run, todo):
+        for (name, home, cur, nav), f in ex.map(run, todo):
             ratio = f.flown / f.legs if f.complete else float("nan")
             tratio = f.duration / (f.legs / SPEED) if f.complete else float("nan")
-            print(f"| {name} | {'yes' if home else 'no'} | {cur or '-'} | {'yes' if f.complete else 'NO'} | "
+            print(f"| {name} | {'yes' if home else 'no'} | {cur or '-'} | {nav or 'exact'} | {'yes' if f.complete else 'NO'} | "
                   f"{'yes' if f.in_order else 'NO'} | {f.worst_reach:.2f} | {ratio:.2f} | {tratio:.2f} | "
                   f"{f.reacquisitions} | {f.wall:.0f} |" + (f" {f.faults[0]}" if f.faults else ""), flush=True)
 
