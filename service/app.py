@@ -2,7 +2,7 @@
 
 The rooms, each with one job: the mission *protocol* (``protocol.py``, sans
 I/O), the *commander* (commands, modes, parameters; ``commander.py``, sans
-I/O), mission *storage* (``store.py``, written on a worker thread) and
+I/O), mission *storage* (``mission/store.py``, written on a worker thread) and
 *execution* (``executor.py``), *telemetry* encoders (``telemetry.py``), the
 *loop* (``loop.py``: timing, jitter, lockstep) and the *backend* the loop
 drives (``backend.py``: in-process SITL, or Zenoh). This module owns what
@@ -46,8 +46,8 @@ from .vehicle import max_speed, tau_limits, turn_radius
 __all__ = ["Service", "build_gains", "GainError", "statustext_chunks", "MODE_NAMES"]
 
 PEER_TIMEOUT = 30.0
-REPEAT_TEXT_S = 1.0
-NAV_TIMEOUT = 0.5  # s without a valid navigation state before the failsafe (zero thrust until then)  # the same STATUSTEXT is sent at most once a second (refusal floods)
+REPEAT_TEXT_S = 1.0  # the same STATUSTEXT is sent at most once a second (refusal floods)
+NAV_TIMEOUT = 0.5  # s without a valid navigation state at start before the failsafe (zero thrust until then)
 
 
 def build_gains(cfg: dict, lumped: dict):
@@ -246,9 +246,10 @@ class Service:
         if text:
             self.status(mav.MAV_SEVERITY_NOTICE, text)
         if not self.executor.running:
+            if cmd.mode == AUTO:
+                cmd.hold()  # the change stopped the mission: the vehicle holds, and says so
             cmd.mission_state = mav.MISSION_STATE_NOT_STARTED if a.items else mav.MISSION_STATE_NO_MISSION
-            if not a.items:
-                self.executor.current_seq = 0
+            self.executor.current_seq = 0  # a new mission starts at its first item
         self.broadcast(cmd.mission_current())
 
     def _set_current(self, seq: int) -> None:
@@ -265,6 +266,8 @@ class Service:
 
     # -- input ---------------------------------------------------------------------
     def handle(self, msg, peer, now: float) -> None:
+        if getattr(msg, "target_system", 0) not in (0, self.sysid):
+            return  # for another vehicle on the same link: neither answered nor counted against its sender
         v = self.gate.check(msg, peer, now)  # who may command, rate limits (security.py)
         if v.action != "allow":
             if v.action == "deny":
@@ -281,8 +284,14 @@ class Service:
         if name.startswith("MISSION_"):
             self._apply(self.protocol.receive(msg, peer, now), peer)
         elif name in ("COMMAND_LONG", "COMMAND_INT"):
-            if msg.target_system in (0, self.sysid) and msg.target_component in (0, self.compid):
-                self._apply(self.commander.command(msg, peer), peer)
+            if msg.target_component not in (0, self.compid):
+                return
+            if msg.command == mav.MAV_CMD_DO_SET_HOME and self.protocol.storing:
+                # its save would race the pending mission write: the station retries in a moment
+                ack = mav.MAVLink_command_ack_message(msg.command, mav.MAV_RESULT_TEMPORARILY_REJECTED, 0, 0,
+                                                      msg.get_srcSystem(), msg.get_srcComponent())
+                return self.link.send(ack, peer)
+            self._apply(self.commander.command(msg, peer), peer)
         elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             if msg.target_system in (0, self.sysid):
                 self._apply(self.commander.param(msg, peer), peer)
@@ -309,13 +318,15 @@ class Service:
         due = self.tm.due(now)
         if not due:
             return
-        try:
-            for m in self.tm.encode(due, self.snapshot()):
-                self.broadcast(m)
-        except Exception as e:  # a telemetry bug must not stop the control loop
-            if repr(e) not in self._tm_errors:
-                self._tm_errors.add(repr(e))
-                logs.event("telemetry_error", logging.ERROR, streams=",".join(due), error=repr(e))
+        snap = self.snapshot()
+        for key in due:  # one stream at a time: a failing encoder never silences HEARTBEAT
+            try:
+                for m in self.tm.encode([key], snap):
+                    self.broadcast(m)
+            except Exception as e:  # a telemetry bug must not stop the control loop
+                if (key, repr(e)) not in self._tm_errors:
+                    self._tm_errors.add((key, repr(e)))
+                    logs.event("telemetry_error", logging.ERROR, stream=key, error=repr(e))
 
     # -- control -----------------------------------------------------------------------
     def control_tick(self, h: float | None = None) -> None:
@@ -328,7 +339,7 @@ class Service:
             self._safe_state(f"backend read: {e}")
         est = self.nav.update(self.t, self.state)
         if est is not None:
-            if self._nav_lost is not None and self._nav_seen and cmd.fault and cmd.fault.startswith("failsafe"):
+            if self._nav_lost is not None and cmd.fault and cmd.fault.startswith("failsafe"):
                 self.status(mav.MAV_SEVERITY_NOTICE, "vehicle state valid again: AUTO resumes the mission")
                 cmd.fault = None
             self._nav_lost, self._nav_seen = None, True
@@ -355,10 +366,10 @@ class Service:
             # an underactuated torpedo cannot keep station: no thrust, level the vehicle
             tau = rate_damping(nu, self.executor.base_gains.fallback_rate_gain)
         self.step_count += 1
-        self.nav.command(self.t, tau)
         try:
             self.last_alloc = self.alloc.allocate(tau)
             self.tau = self.last_alloc.tau
+            self.nav.command(self.t, self.tau)  # what the actuators deliver, saturation included
             self.backend.apply(ActuatorCommand(self.last_alloc.tau, self.last_alloc.command,
                                                self.last_alloc.normalised, self.last_alloc.saturated,
                                                self.step_count, self.t, cmd.mode))
@@ -390,19 +401,25 @@ class Service:
                            duration_s=round(self.t - ex.t_start, 1), reacquisitions=ex.reacquisitions,
                            jitter_p99_ms=self.jitter.stats()["p99_ms"])
 
+    def tick_failed(self, e: Exception) -> None:
+        """An exception escaped a tick (the loop catches it): safe state, reported."""
+        logs.event("tick_error", logging.ERROR, error=repr(e))
+        self._safe_state(f"internal error in the control tick: {type(e).__name__}: {e}")
+
     def _safe_state(self, reason: str) -> None:
         """Zero thrust, HOLD, CRITICAL, reported once per reason."""
-        logs.event("backend_error", logging.ERROR, error=reason)
         cmd = self.commander
         if cmd.fault != reason:
+            logs.event("backend_error", logging.ERROR, error=reason)
             self.status(mav.MAV_SEVERITY_CRITICAL, f"{reason}; holding")
         cmd.fault = reason
         if cmd.mode == AUTO:
             cmd.hold()
             cmd.mission_state = mav.MISSION_STATE_PAUSED
         try:
-            self.backend.apply(ActuatorCommand(np.zeros(6), np.zeros(0), np.zeros(0), step=self.step_count, t=self.t,
-                                               mode=cmd.mode))
+            z = self.alloc.allocate(np.zeros(6))  # every actuator, at zero
+            self.backend.apply(ActuatorCommand(z.tau, z.command, z.normalised, z.saturated, self.step_count, self.t,
+                                               cmd.mode))
         except Exception:
             pass
 

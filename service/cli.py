@@ -287,7 +287,7 @@ def cmd_serve(args, sitl: bool = False) -> int:
         return 2
     try:
         backend = _backend(cfg, params)
-    except (OSError, ValueError, TimeoutError, RuntimeError) as e:
+    except Exception as e:  # a Zenoh session that cannot open, a simulator that does not answer, ...
         print(f"auvmission: cannot start the {cfg['zenoh']['backend']} backend: {e}", file=sys.stderr)
         return 2
     try:
@@ -304,10 +304,11 @@ def cmd_serve(args, sitl: bool = False) -> int:
     try:
         svc = Service(cfg, backend, link, MissionStore(cfg["store"]["path"] or None), realtime=speedup > 0,
                       speedup=speedup, params=params)
-    except GainError as e:
+    except Exception as e:  # GainError (the reason is the report), or whatever else stops the start
         link.close()
         backend.close()
-        print(f"auvmission: refusing to start: {e}", file=sys.stderr)
+        what = "refusing to start" if isinstance(e, GainError) else f"cannot start ({type(e).__name__})"
+        print(f"auvmission: {what}: {e}", file=sys.stderr)
         return 2
 
     def stop(signum, frame):

@@ -205,6 +205,9 @@ class Commander:
             self.executor.start(items, self.home, self.vehicle_time(), self.pose(), first)
         except (ExecutionError, MissionError) as e:
             out.append(Status(R.MAV_SEVERITY_WARNING, f"AUTO refused: {e}"))
+            if self.mode == AUTO and not self.executor.running:
+                self.hold()  # a failed restart while flying: the vehicle holds
+                self.mission_state = R.MISSION_STATE_PAUSED
             return R.MAV_RESULT_FAILED
         self.mode, self.fault = AUTO, None
         self.reached = []
@@ -219,8 +222,9 @@ class Commander:
             return deny("home change refused while a mission runs")
         eta = self.pose()
         try:
-            if p[0] == 1:
-                new = Home(*ned_to_geodetic(self.home, *eta[:3]))
+            if p[0] == 1:  # here, at the surface (home is at the surface: depth is measured from it)
+                lat, lon, _ = ned_to_geodetic(self.home, *eta[:3])
+                new = Home(lat, lon, self.home.alt)
             elif p[4] == 0 and p[5] == 0:
                 raise ValueError("latitude and longitude 0, 0 (send param1 = 1 for the current position)")
             else:

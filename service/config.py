@@ -209,6 +209,21 @@ def _validate(c: dict) -> None:
     for k, v in c["telemetry"].items():
         if v < 0:
             raise ConfigError(f"telemetry.{k} must be >= 0")
+    mv = c["mavlink"]
+    if not 0 <= mv["compid"] <= 255:
+        raise ConfigError("mavlink.compid must be 0..255")
+    if not mv["local_int_scale"] > 0:
+        raise ConfigError(f"mavlink.local_int_scale must be > 0, got {mv['local_int_scale']}")
+    if not 1 <= mv["max_items"] <= 65535:
+        raise ConfigError("mavlink.max_items must be 1..65535")
+    h = c["home"]
+    if not (-90.0 <= h["lat"] <= 90.0 and -180.0 <= h["lon"] <= 180.0):
+        raise ConfigError(f"home.lat / home.lon out of range: {h['lat']}, {h['lon']}")
+    for key in ("k1", "c_u"):
+        if not c["control"][key] >= 0:
+            raise ConfigError(f"control.{key} must be >= 0, got {c['control'][key]}")
+    if not all(k >= 0 for k in c["control"]["k2"]) or not all(b >= 0 for b in c["control"]["disturbance_bound"]):
+        raise ConfigError("control.k2 and control.disturbance_bound must be >= 0")
     if not 1 <= c["mavlink"]["max_peers"] <= 1024:
         raise ConfigError("mavlink.max_peers must be 1..1024")
     if not 1 <= c["mavlink"]["sysid"] <= 255:

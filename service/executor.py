@@ -130,6 +130,7 @@ class Executor:
         self.limits = limits or MissionLimits()
         self.default_speed = speed if speed is not None else gains.speed.u0 * math.exp(-gains.speed.u3 * gains.delta)
         self.speed = self.default_speed
+        self.commanded_speed: float | None = None  # DO_CHANGE_SPEED as a command: held until the next one
         self.running = False
         self.items: tuple = ()
         self.home = None
@@ -167,17 +168,29 @@ class Executor:
             raise ExecutionError(f"first way-point (item {fp.legs[0].seq}) is {d:.0f} m away, limit "
                                  f"{self.limits.max_first_distance:.0f} m (mission.max_first_distance): wrong home?")
         self.items, self.home = tuple(items), home
-        self.legs, self.notes = fp.legs, fp.notes
-        self.speed = self.default_speed
-        self._speed_queue: list = []
-        self._queue_changes(fp.initial_speed, t)
-        self._reacq: dict[int, int] = {}
+        self.speed = self.commanded_speed if self.commanded_speed is not None else self.default_speed
+        self._new_plan(fp, t)
         self.reacquisitions = 0
         self.flown, self.t_start, self._last_pos = 0.0, t, eta[:3].copy()
         self._plan_from(0, t, eta, None)
 
+    def _new_plan(self, fp: FlightPlan, t: float) -> None:
+        """Per-plan state: legs, notes, pending speed changes, re-acquisition counts."""
+        self.legs, self.notes = fp.legs, fp.notes
+        self._speed_queue: list = []
+        self._queue_changes(fp.initial_speed, t)
+        self._reacq: dict[int, int] = {}
+
     def _plan_from(self, k: int, t: float, eta, keep: AdaptiveState | None) -> None:
-        """Shape legs[k:] from the vehicle's pose and restart path following on it."""
+        """Shape legs[k:] from the vehicle's pose and restart path following on it; if that fails the
+        execution stops (ExecutionError), never half-replaced."""
+        try:
+            self._replan(k, t, eta, keep)
+        except Exception:
+            self.running = False
+            raise
+
+    def _replan(self, k: int, t: float, eta, keep: AdaptiveState | None) -> None:
         eta = np.asarray(eta, float)
         psi = float(eta[5])
         start = eta[:3] + START_AHEAD * np.array([math.cos(psi), math.sin(psi), 0.0])
@@ -214,7 +227,8 @@ class Executor:
             self.ctrl.gains = holding(self.ctrl.gains, self.speed)
 
     def set_speed(self, speed: float) -> None:
-        """DO_CHANGE_SPEED as a command: the held speed from now on."""
+        """DO_CHANGE_SPEED as a command: the held speed from now on (also for a mission started later)."""
+        self.commanded_speed = speed
         self._apply_speed(speed)
 
     def _run_speed_queue(self, t: float, pos) -> None:
@@ -259,9 +273,12 @@ class Executor:
             self.items, self.home = tuple(items), home
             return f"mission changed while running: {e}; holding"
         self.items, self.home = tuple(items), home
-        self.legs = fp.legs
+        self._new_plan(fp, t)
         k = self._first_ahead(eta)
-        self._plan_from(k, t, eta, self.state)
+        try:
+            self._plan_from(k, t, eta, self.state)
+        except ExecutionError as e:
+            return f"mission changed while running: {e}; holding"
         return f"mission changed while running: restarting at item {self.legs[k].seq}"
 
     def set_current(self, seq: int, t: float, eta) -> str | None:
@@ -270,8 +287,11 @@ class Executor:
         except MissionError as e:
             return str(e)
         if self.running:
-            self.legs = fp.legs
-            self._plan_from(0, t, eta, self.state)
+            self._new_plan(fp, t)
+            try:
+                self._plan_from(0, t, eta, self.state)
+            except ExecutionError as e:
+                return f"{e}; holding"
         self.current_seq = fp.legs[0].seq
         return None
 

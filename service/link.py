@@ -320,6 +320,7 @@ class TlogWriter:
     are never split); ``keep`` (0 = all) deletes the oldest rotated files beyond it."""
 
     def __init__(self, path, max_bytes: int = 0, keep: int = 0, clock=time.time):
+        self.failed = False
         self.path = Path(path)
         self.max_bytes, self.keep, self.clock = int(max_bytes), int(keep), clock
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -382,13 +383,17 @@ class TlogWriter:
         return target
 
     def write(self, data: bytes) -> None:
-        if not data:
+        if not data or self.failed:
             return
-        rec = struct.pack(">Q", int(self.clock() * 1e6)) + data
-        if self.max_bytes and self.size and self.size + len(rec) > self.max_bytes:
-            self.rotate()
-        self.f.write(rec)
-        self.size += len(rec)
+        try:
+            rec = struct.pack(">Q", int(self.clock() * 1e6)) + data
+            if self.max_bytes and self.size and self.size + len(rec) > self.max_bytes:
+                self.rotate()
+            self.f.write(rec)
+            self.size += len(rec)
+        except (OSError, ValueError, struct.error) as e:  # disk full, file gone: the vehicle goes on without its log
+            self.failed = True
+            logs.event("tlog_failed", logging.ERROR, path=str(self.path), error=repr(e), note="telemetry logging stopped")
 
     def close(self) -> None:
         if self.f:

@@ -77,13 +77,17 @@ def run(svc, until=None, max_sim_time: float | None = None) -> None:
                 # depend on when the ground station's commands arrive
                 svc.poll(0.02)
                 svc.telemetry_tick(clock() - svc.boot)
+                svc.notify_alive()
                 continue
             svc.poll(0.0)
             now, lateness = clock(), 0.0
         h = svc.period if simulated else min(max(now - last_tick, 0.0), 5 * svc.period)
         last_tick = now
         t0 = clock()
-        svc.control_tick(h)
+        try:
+            svc.control_tick(h)
+        except Exception as e:  # the loop boundary: nothing thrown inside a tick ends the process
+            svc.tick_failed(e)
         if simulated:
             svc.advance(svc.period)
         svc.t += h

@@ -32,7 +32,6 @@ class Navigation:
         self.est = None if kind == "exact" else StateEstimator.for_vehicle(params, EstimatorConfig(kind), max_step=h)
         self._last_t = None
         self._pc_used = (0.0, 0.0, 0.0)
-        self.invalid_ticks = 0
 
     @property
     def config(self) -> EstimatorConfig:
@@ -40,8 +39,6 @@ class Navigation:
 
     def update(self, t: float, s: NavState):
         """(eta, nu) for the law at tick time t, or None while there is no usable state."""
-        if not s.valid:
-            self.invalid_ticks += 1
         if self.est is None:
             return (s.eta, s.nu) if s.valid else None
         new = s.valid and s.t != self._last_t

@@ -16,7 +16,7 @@ transfer of that station (MISSION_COUNT, MISSION_WRITE_PARTIAL_LIST,
 MISSION_REQUEST_LIST, MISSION_CLEAR_ALL) clears it.
 
 Behaviour (MAVLink mission protocol, with the choices of PX4 where the spec
-leaves room; spec and pitfalls in shared/design/mavlink-zenoh-notes.md):
+leaves room):
 
 * Upload MISSION_COUNT -> MISSION_REQUEST_INT(seq) -> MISSION_ITEM_INT ... ->
   MISSION_ACK(ACCEPTED, opaque_id). A GCS answering with the legacy
@@ -37,8 +37,8 @@ leaves room; spec and pitfalls in shared/design/mavlink-zenoh-notes.md):
   (sent MISSION_REQUEST_INT or MISSION_ITEM_INT), as the spec and the notes
   prefer (1e-7 degree integers instead of float32 degrees, ~1 m steps); a
   station that never did (a MISSION_ITEM-only ground station) gets MISSION_ITEM.
-  ``prefer_int=False`` (the default until the service's legacy-download test
-  expects it) answers every MISSION_REQUEST with MISSION_ITEM, as PX4 does.
+  ``prefer_int=False`` answers every MISSION_REQUEST with MISSION_ITEM, as PX4
+  does. The service uses ``prefer_int=True``.
 * MISSION_CLEAR_ALL for MAV_MISSION_TYPE_MISSION or MAV_MISSION_TYPE_ALL (255)
   clears the mission (the only type stored); the ACK echoes the type.
 * Refusals use the protocol's codes: UNSUPPORTED (mission_type other than
@@ -52,11 +52,10 @@ leaves room; spec and pitfalls in shared/design/mavlink-zenoh-notes.md):
 
 Commit, two ways (``deferred_commit``):
 
-* ``False`` (the service's contract so far): a complete upload returns
+* ``False`` (for embedding without a store): a complete upload returns
   ``[Send(MISSION_ACK ACCEPTED), MissionCommitted(items, ...), Status]`` and
-  ``items`` is already the new mission; the service holds the ACK back until
-  its store write is done.
-* ``True`` (two-phase): a complete upload or clear returns
+  ``items`` is already the new mission.
+* ``True`` (two-phase, what the service uses): a complete upload or clear returns
   ``[StoreMission(items, opaque_id, partial), Status]`` and ``items`` is still
   the old mission; the station is ``storing`` (a repeated final item is not
   answered). The service writes the items and calls ``commit_result(ok, now)``

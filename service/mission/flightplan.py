@@ -31,12 +31,12 @@ attached to the leg after which they run. Decisions (documented in the README):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from pymavlink.dialects.v20 import common as mav
 
 from .geodesy import Home
-from .items import MissionError, MissionItem, has_home_item, item_ned, validate_item
+from .items import MissionError, has_home_item, item_ned, validate_item
 
 __all__ = ["Leg", "SpeedChange", "FlightPlan", "build_plan", "MAX_LEGS"]
 
@@ -204,5 +204,4 @@ def build_plan(items, home: Home | None, *, first_seq: int = 0, home_rule: str =
 
 
 def _with_changes(leg: Leg, changes) -> Leg:
-    from dataclasses import replace
     return replace(leg, speed_changes=leg.speed_changes + tuple(changes))
