@@ -548,17 +548,13 @@ class UdpLink:
             self.tlog.write(_unsigned_frame(data) if self.signing else data)
 
     def send(self, msg, peer) -> None:
-        data = self._pack(msg)
-        try:
-            self.sock.sendto(data, peer)
-            self.tx += 1
-        except OSError:
-            self.bad += 1
-        self._log_sent(data)
+        self._deliver(self._pack(msg), (peer,))
 
     def send_many(self, msg, peers) -> None:
         """One message to several stations, packed once."""
-        data = self._pack(msg)
+        self._deliver(self._pack(msg), peers)
+
+    def _deliver(self, data: bytes, peers) -> None:
         for peer in peers:
             try:
                 self.sock.sendto(data, peer)
