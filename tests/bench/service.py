@@ -29,7 +29,7 @@ from service_helpers import ServiceProcess  # noqa: E402
 
 from auvmission.planner import table_7_1  # noqa: E402
 from auvmission.service.mission.geodesy import Home  # noqa: E402
-from auvmission.service.tools.gcs import GroundStation, items_from_ned  # noqa: E402
+from auvmission.service.tools.gcs import items_from_ned  # noqa: E402
 
 HOME = Home(47.3977, 8.5456, 0.0)
 
@@ -61,11 +61,9 @@ def jitter(tmp: Path, seconds: float) -> dict:
         g.mission_start()
         extra = np.array([base[-1] + [0.0, 0.0, 0.1 * (k + 1)] for k in range(924)])
         big = items_from_ned(np.vstack([base, extra]), HOME)
-        other = GroundStation(s.address, sysid=254)
         t_up = time.perf_counter()
-        other.upload(big)
+        g.upload(big)  # the same station (one writer at a time): extends the running mission
         t_up = time.perf_counter() - t_up
-        other.close()
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             g.recv(None, 1.0)
@@ -86,7 +84,7 @@ def main() -> None:
         j = jitter(Path(d), args.jitter_seconds)
     print("| measurement | value |")
     print("|---|---|")
-    print(f"| lockstep run, Table 7.1 (upload + execution, ~1300 s vehicle time) | {wall:.1f} s wall |")
+    print(f"| lockstep run, Table 7.1 (upload + execution, ~1170 s vehicle time) | {wall:.1f} s wall |")
     print(f"| 1,000-item upload during AUTO | {j['upload_1000_s']:.2f} s |")
     print(f"| control-loop lateness at 50 Hz over {args.jitter_seconds:.0f} s: median / p99 / max | "
           f"{j['jitter_median_ms']:.3f} / {j['jitter_p99_ms']:.3f} / {j['jitter_max_ms']:.3f} ms "
