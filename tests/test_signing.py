@@ -493,11 +493,15 @@ def test_end_to_end_signed_service(tmp_path):
     def upload(st, items):
         """A whole upload driven by the vehicle's requests; the final MISSION_ACK type, or None."""
         st.received.clear()
-        st.send(mav.MAVLink_mission_count_message(1, 1, len(items), 0))
-        for _ in range(40):
+        count = mav.MAVLink_mission_count_message(1, 1, len(items), 0)
+        asked = False
+        for k in range(40):
+            if k % 10 == 0 and not asked:
+                st.send(count)  # (re)sent once a second until the vehicle asks for items, as a station does
             st.poll(0.1)
             for m in st.received:
                 if m.get_type() == "MISSION_REQUEST_INT":
+                    asked = True
                     it = items[m.seq]
                     st.send(mav.MAVLink_mission_item_int_message(1, 1, it.seq, it.frame, it.command, 0, 1, 0, 0, 0, 0,
                                                                  round(it.x * 1e7), round(it.y * 1e7), it.z, 0))
@@ -507,12 +511,16 @@ def test_end_to_end_signed_service(tmp_path):
         return None
 
     def mission_count(st):
-        st.received.clear()
-        st.send(mav.MAVLink_mission_request_list_message(1, 1, 0))
-        st.poll(0.8)
-        counts = [m.count for m in st.received if m.get_type() == "MISSION_COUNT"]
-        st.send(mav.MAVLink_mission_ack_message(1, 1, 0, 0))
-        return counts[-1] if counts else None
+        """The vehicle's mission length, asking as a ground station does (retrying a lost request)."""
+        for _ in range(3):
+            st.received.clear()
+            st.send(mav.MAVLink_mission_request_list_message(1, 1, 0))
+            st.poll(0.8)
+            counts = [m.count for m in st.received if m.get_type() == "MISSION_COUNT"]
+            if counts:
+                st.send(mav.MAVLink_mission_ack_message(1, 1, 0, 0))
+                return counts[-1]
+        return None
 
     class ClockStation(Station):
         """Signs with the wall clock, as ground stations do (the base class keeps its start time and
