@@ -183,14 +183,8 @@ class Executor:
 
     def _plan_from(self, k: int, t: float, eta, keep: AdaptiveState | None) -> None:
         """Shape legs[k:] from the vehicle's pose and restart path following on it; if that fails the
-        execution stops (ExecutionError), never half-replaced."""
-        try:
-            self._replan(k, t, eta, keep)
-        except Exception:
-            self.running = False
-            raise
-
-    def _replan(self, k: int, t: float, eta, keep: AdaptiveState | None) -> None:
+        execution stays stopped (ExecutionError), never half-replaced."""
+        self.running = False
         eta = np.asarray(eta, float)
         psi = float(eta[5])
         start = eta[:3] + START_AHEAD * np.array([math.cos(psi), math.sin(psi), 0.0])

@@ -5,11 +5,11 @@ import math
 
 import numpy as np
 import pytest
-from mission_patterns import HOME, mission_items
+from mission_patterns import mission_items
 from pymavlink.dialects.v20 import common as mav
 
 from auvmission.service.app import Service
-from auvmission.service.commander import AUTO, HOLD
+from auvmission.service.commander import HOLD
 from auvmission.service.config import load_config
 from auvmission.service.link import UdpLink
 from auvmission.service.protocol import StoreMission

@@ -17,7 +17,6 @@ os.environ.setdefault("MAVLINK20", "1")  # mavutil speaks MAVLink 2 (signing nee
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mav
 
-from auvmission.service import link as linkmod
 from auvmission.service.link import (Signing, SigningError, SigningState, TlogWriter, UdpLink, keygen,
                                      key_from_passphrase, load_key, mavlink_timestamp)
 from auvmission.service.security import Gate, denial_reply, is_signed

@@ -4,7 +4,6 @@ The simulator runs as a subprocess (a fresh interpreter: never fork after zenoh.
 every session is closed explicitly; every test process exits within a few seconds."""
 
 import math
-import os
 import signal
 import socket
 import subprocess

@@ -14,7 +14,7 @@ import sys
 import time
 
 import pytest
-from mission_patterns import HOME, mission_items
+from mission_patterns import mission_items
 from pymavlink.dialects.v20 import common as mav
 from service_helpers import ServiceProcess
 
