@@ -32,7 +32,11 @@ Kinds (``EstimatorConfig.kind``):
                   between corrections the angles follow the integrated rates);
        velocity:  x += 2 w_v dt e, d += w_v^2 dt e (second-order observer, double pole at
                   -w_v: the disturbance estimate removes the steady lag an unmodelled
-                  force would otherwise cause);
+                  force would otherwise cause), with e = z_v - b_v - x_v: the measured
+                  body velocity less its estimated bias b_v;
+       velocity bias: b_v -= dt / (T_position T_velocity_bias) J1^T e_position (the integral
+                  of the position innovation in the body frame: a velocity the position
+                  measurements do not confirm is a bias of the velocity measurement);
        rates:     the same with w_r.
      Both bandwidths are capped at w_dt_max / dt (0.5 / dt): the per-sample update
      (v, d) <- (v + 2 w dt e, d + w^2 dt e) is the Euler discretisation of the observer,
@@ -71,8 +75,25 @@ Model: ``rhs`` is the derivative of the 12-state f(*x, *tau) -> 12-tuple, e.g. t
 vehicle_sim kernel of the preset (``StateEstimator.for_vehicle``). No disturbance, no
 current: what the model misses ends in d.
 
+Velocity bias. A DVL's bias (1 mm/s for dvl-ins) is invisible to the velocity observer, but
+the law sees it: e_dot = p_d' sigma_dot - J1 v enters the desired angle rates divided by
+d_e, and the angle loop (K2 ~ 0.1 1/s) turns a rate error b/d_e into a steady angle error
+b/(d_e K2): 1 mm/s -> 0.05 rad. The vehicle then flies with its body axis 3 deg off the
+line of sight, a_1/d_e < 1, sigma falls behind (waiting law) and the position corrections
+move it back further. Measured on U-ON at 50 Hz (dvl-ins, 1310 s): gamma_1 mean -0.059
+rad, mean 1 - a_1/d_e = 0.0037, sigma 0.47 behind the exact run at the end, which arrives
+later, in the final u0 taper at another phase of the disturbance: d_e peaks there at 0.280
+(5 Hz: 0.299). The position measurements see the bias (the dead-reckoned estimate drifts
+away from them at b), so the position loop gets an integral term: with K = 1/T_position
+and k_b = 1/(T_position T_velocity_bias) the position/bias error obeys s^2 + K s + k_b,
+poles -0.036 and -0.46 1/s for the defaults (2 s, 30 s): the bias is learnt in ~28 s, and
+white position noise (0.02 m at 50 Hz) leaves 0.05 mm/s rms in it. With it: gamma_1 mean
+-0.004 rad, d_e max 0.269 (50 Hz) and 0.272 m (5 Hz, 50 ms). What the estimate then still
+misses is the navigation's own position drift rate (0.5 mm/s for dvl-ins), which the
+position measurements share.
+
 Parameters (defaults; they set the bandwidth the loop needs, derived in the README):
-T_position 2 s, v_correction 0.1 m/s, T_attitude 2 s, w_velocity 1 rad/s, w_rates
+T_position 2 s, v_correction 0.02 m/s, T_velocity_bias 30 s, T_attitude 2 s, w_velocity 1 rad/s, w_rates
 20 rad/s. The path-following guidance is slow (k1 = K2 = 0.1 1/s: 10 s), so a 2 s filter
 on position and angles costs little phase; the rate loops are fast (k_eff/m up to 1/h), so
 rates are filtered lightly. The dominant noise path is velocity: e_dot = p_d' sigma_dot -
@@ -87,7 +108,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
-from .kinematics import wrap
+from .kinematics import rotation, wrap
 
 __all__ = ["EstimatorConfig", "StateEstimator", "KINDS", "shift_sigma", "OffsetReference"]
 
@@ -107,12 +128,13 @@ class EstimatorConfig:
     w_rates: float = 20.0  # rad/s
     disturbance: bool = True  # estimate d (the integral part of the velocity/rate observers)
     w_dt_max: float = 0.5  # observer bandwidths are capped at w_dt_max / (sample interval)
+    T_velocity_bias: float = 30.0  # s, slow pole of the position loop that estimates the velocity bias (inf: off)
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"unknown estimator kind {self.kind!r}; choose one of {', '.join(KINDS)}")
         for nm in ("T_position", "v_correction", "T_attitude", "w_velocity", "w_rates", "jump_gate_m", "blend_per_m",
-                   "blend_min_m"):
+                   "blend_min_m", "T_velocity_bias"):
             if not getattr(self, nm) > 0:
                 raise ValueError(f"estimator {nm} must be > 0")
 
@@ -214,6 +236,7 @@ class StateEstimator:
         self._ta = self._tc = 0.0
         self._xa = self._xc = None
         self._d = (0.0,) * 6
+        self._bv = (0.0, 0.0, 0.0)  # estimated bias of the measured body velocity (m/s)
         self.samples = 0
         self.last_innovation = None  # (12,) of the last correction (diagnostics)
         self.position_correction = (0.0, 0.0, 0.0)  # sum of the filtered corrections applied to the position
@@ -277,8 +300,10 @@ class StateEstimator:
         c = self.config
         xp = list(self._propagate(self._xa, self._ta, tm))
         dt = tm - self._ta
+        bv = self._bv
         e = [a - b for a, b in zip(z, xp)]
         e[3], e[5] = wrap(e[3]), wrap(e[5])
+        e[6], e[7], e[8] = e[6] - bv[0], e[7] - bv[1], e[8] - bv[2]  # the velocity measurement less its bias
         en = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if getattr(s, "fix", False) or en > c.jump_gate_m:
             xp[0], xp[1], xp[2] = z[0], z[1], z[2]  # snap; the caller shifts the reference
@@ -297,6 +322,14 @@ class StateEstimator:
             xp[2] += cz
             pc = self.position_correction
             self.position_correction = (pc[0] + cx, pc[1] + cy, pc[2] + cz)
+            if math.isfinite(c.T_velocity_bias):
+                # the integral of the position innovation, in the body frame: a velocity that
+                # the position measurements do not confirm is a bias of the velocity measurement
+                j11, j12, j13, j21, j22, j23, j31, j32, j33 = rotation(xp[3], xp[4], xp[5])
+                kb = dt / (c.T_position * c.T_velocity_bias)
+                self._bv = (bv[0] - kb * (j11 * e[0] + j21 * e[1] + j31 * e[2]),
+                            bv[1] - kb * (j12 * e[0] + j22 * e[1] + j32 * e[2]),
+                            bv[2] - kb * (j13 * e[0] + j23 * e[1] + j33 * e[2]))
         ka = 1.0 - math.exp(-dt / c.T_attitude)
         for i in (3, 4, 5):
             xp[i] += ka * e[i]
@@ -363,3 +396,8 @@ class StateEstimator:
     def disturbance(self) -> tuple:
         """Estimated disturbance accelerations (body frame, m/s^2 and rad/s^2)."""
         return self._d
+
+    @property
+    def velocity_bias(self) -> tuple:
+        """Estimated bias of the measured body velocity (m/s), subtracted from the velocity measurements."""
+        return self._bv
