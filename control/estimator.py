@@ -67,6 +67,18 @@ within 8 s (a_1/d_e < 0). So a jump is not blended into the state at all:
   blend, so its feedforward is consistent. Slope of the blend <= 1.875 / blend_per_m
   (0.19 for 10: an 11 deg approach).
 
+Fix streams are fused, not snapped. Fixes at most ``fix_stream_s`` (10 s: less than one
+reference blend lasts) apart, e.g. 1 Hz GNSS at 1 m, are a position sensor, not resets:
+snapping each and shifting the reference by 1 m every second faulted surface-gnss within
+44 s. While they stream, every horizontal innovation (fix or not, no gate) goes through the
+filter with T_fix = 120 s and the velocity bias with T_fix_bias = 60 s (zeta 0.35): for 1 m
+fixes at 1 Hz the linear loop leaves ~0.11 m of position noise and 1 mm/s of velocity-bias
+noise, and the correction the law cannot see in the velocity (K e) stays below the clip.
+The law sees a smooth dead-reckoned position; its absolute error is then the navigation's
+(surface-gnss, U-ON: < 1.3 m horizontally, within the profile's 5-sigma bound). Depth keeps
+its own constants. When no fix has come for fix_stream_s the stream has ended and fixes
+are snapped again.
+
 Smaller innovations go through the filter above, the position correction clipped at
 ``v_correction`` per second; their along-track part moves sigma too (``position_correction``,
 ``shift_sigma``).
@@ -129,12 +141,15 @@ class EstimatorConfig:
     disturbance: bool = True  # estimate d (the integral part of the velocity/rate observers)
     w_dt_max: float = 0.5  # observer bandwidths are capped at w_dt_max / (sample interval)
     T_velocity_bias: float = 30.0  # s, slow pole of the position loop that estimates the velocity bias (inf: off)
+    fix_stream_s: float = 10.0  # fixes at most this far apart are a stream (e.g. GNSS): fused, not snapped
+    T_fix: float = 120.0  # s, position time constant while fixes stream in
+    T_fix_bias: float = 60.0  # s, velocity-bias time constant while fixes stream in
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"unknown estimator kind {self.kind!r}; choose one of {', '.join(KINDS)}")
         for nm in ("T_position", "v_correction", "T_attitude", "w_velocity", "w_rates", "jump_gate_m", "blend_per_m",
-                   "blend_min_m", "T_velocity_bias"):
+                   "blend_min_m", "T_velocity_bias", "fix_stream_s", "T_fix", "T_fix_bias"):
             if not getattr(self, nm) > 0:
                 raise ValueError(f"estimator {nm} must be > 0")
 
@@ -142,13 +157,27 @@ class EstimatorConfig:
 
 
 def shift_sigma(ref, sigma: float, delta) -> float:
-    """sigma moved so that p_d follows the along-track part of a position shift delta."""
-    _, (tx, ty, tz), _ = ref.at(sigma)
+    """sigma moved so that p_d follows the along-track part of a position shift delta.
+
+    The first-order step (delta . p_d') / |p_d'|^2 is shortened (halved) until p_d moves by
+    no more than |delta|: near a final path end |p_d'| -> 0 and the step alone would throw
+    the target metres back along the path (measured on U-ON, exact state at 10 Hz: a 0.35 mm
+    correction where |p_d'| = 0.017 m moved sigma by -1.18, the target 10 m back, and the
+    run faulted at the end)."""
+    p0, (tx, ty, tz), _ = ref.at(sigma)
     n2 = tx * tx + ty * ty + tz * tz
     if n2 < 1e-12:
         return sigma
     lo, hi = ref.sigma_range
-    return min(max(sigma + (delta[0] * tx + delta[1] * ty + delta[2] * tz) / n2, lo), hi)
+    lim = math.sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2])
+    ds = (delta[0] * tx + delta[1] * ty + delta[2] * tz) / n2
+    for _ in range(60):
+        s_new = min(max(sigma + ds, lo), hi)
+        p1 = ref.at(s_new)[0]
+        if math.dist(p0, p1) <= lim * (1.0 + 1e-9):
+            return s_new
+        ds *= 0.5
+    return sigma
 
 
 class OffsetReference:
@@ -208,9 +237,7 @@ class OffsetReference:
         self.blends = [b for b in self.blends if sigma < b[0] + b[1]]
         _, (tx, ty, tz), _ = self.base.at(sigma)
         n2 = tx * tx + ty * ty + tz * tz
-        along = (delta[0] * tx + delta[1] * ty + delta[2] * tz) / n2 if n2 > 1e-12 else 0.0
-        lo, hi = self.sigma_range
-        s_new = min(max(sigma + along, lo), hi)
+        s_new = shift_sigma(self.base, sigma, delta)
         # what remains after the along-track move, measured against the current (offset) reference
         p_old = self.at(sigma)[0]
         p_new = self.at(s_new)[0]
@@ -242,6 +269,8 @@ class StateEstimator:
         self.position_correction = (0.0, 0.0, 0.0)  # sum of the filtered corrections applied to the position
         self._jump = None  # position jump not yet handed to the caller
         self.jumps = 0
+        self._t_fix = None  # stamp of the last position fix (of the first sample before any)
+        self.streaming = False  # position fixes arrive as a stream: fused into the dead reckoning
 
     @classmethod
     def for_vehicle(cls, params, config: EstimatorConfig = EstimatorConfig(), max_step: float = 0.02):
@@ -293,6 +322,7 @@ class StateEstimator:
         if not self.ready:
             self._xa = self._xc = z
             self._ta = self._tc = tm
+            self._t_fix = tm
             self.ready = True
             return
         if tm <= self._ta:
@@ -305,14 +335,22 @@ class StateEstimator:
         e[3], e[5] = wrap(e[3]), wrap(e[5])
         e[6], e[7], e[8] = e[6] - bv[0], e[7] - bv[1], e[8] - bv[2]  # the velocity measurement less its bias
         en = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        if getattr(s, "fix", False) or en > c.jump_gate_m:
+        fix = bool(getattr(s, "fix", False))
+        if fix:
+            self.streaming = tm - self._t_fix <= c.fix_stream_s
+            self._t_fix = tm
+        elif self.streaming and tm - self._t_fix > c.fix_stream_s:
+            self.streaming = False  # the stream has stopped: back to isolated fixes
+        # horizontal position: the fix stream's constants while it streams; depth (its own sensor) always the normal ones
+        T_h, T_hb = (c.T_fix, c.T_fix_bias) if self.streaming else (c.T_position, c.T_velocity_bias)
+        if not self.streaming and (fix or en > c.jump_gate_m):
             xp[0], xp[1], xp[2] = z[0], z[1], z[2]  # snap; the caller shifts the reference
             j = self._jump or (0.0, 0.0, 0.0)
             self._jump = (j[0] + e[0], j[1] + e[1], j[2] + e[2])
             self.jumps += 1
         else:
-            kp = 1.0 - math.exp(-dt / c.T_position)
-            cx, cy, cz = kp * e[0], kp * e[1], kp * e[2]
+            kh, kz = 1.0 - math.exp(-dt / T_h), 1.0 - math.exp(-dt / c.T_position)
+            cx, cy, cz = kh * e[0], kh * e[1], kz * e[2]
             n = math.sqrt(cx * cx + cy * cy + cz * cz)
             lim = c.v_correction * dt
             if n > lim:
@@ -322,14 +360,15 @@ class StateEstimator:
             xp[2] += cz
             pc = self.position_correction
             self.position_correction = (pc[0] + cx, pc[1] + cy, pc[2] + cz)
-            if math.isfinite(c.T_velocity_bias):
+            if math.isfinite(T_hb) and math.isfinite(c.T_velocity_bias):
                 # the integral of the position innovation, in the body frame: a velocity that
                 # the position measurements do not confirm is a bias of the velocity measurement
                 j11, j12, j13, j21, j22, j23, j31, j32, j33 = rotation(xp[3], xp[4], xp[5])
-                kb = dt / (c.T_position * c.T_velocity_bias)
-                self._bv = (bv[0] - kb * (j11 * e[0] + j21 * e[1] + j31 * e[2]),
-                            bv[1] - kb * (j12 * e[0] + j22 * e[1] + j32 * e[2]),
-                            bv[2] - kb * (j13 * e[0] + j23 * e[1] + j33 * e[2]))
+                kbh, kbz = dt / (T_h * T_hb), dt / (c.T_position * c.T_velocity_bias)
+                gx, gy, gz = kbh * e[0], kbh * e[1], kbz * e[2]
+                self._bv = (bv[0] - (j11 * gx + j21 * gy + j31 * gz),
+                            bv[1] - (j12 * gx + j22 * gy + j32 * gz),
+                            bv[2] - (j13 * gx + j23 * gy + j33 * gz))
         ka = 1.0 - math.exp(-dt / c.T_attitude)
         for i in (3, 4, 5):
             xp[i] += ka * e[i]

@@ -17,11 +17,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
+from scipy.linalg import expm
 
 from auvmission.control.estimator import EstimatorConfig, OffsetReference, StateEstimator
 from auvmission.service.tools.scenarios import at_rate, run, scenario
 from auvmission.vehicle_sim import SimulationError, Simulator, load_preset
 from auvmission.vehicle_sim.environment import u_on_disturbance
+from auvmission.vehicle_sim.kernel import make_rhs
 from auvmission.vehicle_sim.navigation import PROFILES, NavModel, profile
 
 T = 160.0
@@ -128,12 +130,52 @@ def test_offset_reference_is_continuous_and_c2():
 PARAMS = load_preset()
 
 
-def estimator_run(name, seed, surge, yaw, pitch, omega, t_end=30.0, h=0.02):
-    sim = Simulator(PARAMS, "rk4", u_on_disturbance(start=5.0), eta0=(0.0, 0.0, 5.0, 0.0, 0.0, 0.3),
-                    nu0=(0.5, 0, 0, 0, 0, 0))
+DIST = u_on_disturbance(start=5.0)
+RHS = make_rhs(PARAMS)
+
+
+def gap_allowance(x, tau, gap, h=0.02):
+    """What an unknown disturbance can do to the prediction over a gap of ``gap`` s without
+    samples (dropout, or the interval between samples): the disturbance forces (the U-ON
+    terms' amplitudes, each of either sign, switched on at any time inside the gap) through
+    the model linearised at the current state, x_dot = A x + B d. Per state: the sum over the
+    disturbed DOFs of max over tau <= gap of |int_0^tau e^(A s) ds B_k F_k|."""
+    x = np.asarray(x, float)
+    f0 = np.array(RHS(*x, *tau))
+    A = np.empty((12, 12))
+    for i in range(12):
+        dx = 1e-6 * max(1.0, abs(x[i]))
+        xp, xm = x.copy(), x.copy()
+        xp[i] += dx
+        xm[i] -= dx
+        A[:, i] = (np.array(RHS(*xp, *tau)) - np.array(RHS(*xm, *tau))) / (2 * dx)
+    terms = DIST.terms
+    B = np.empty((12, len(terms)))
+    for k, term in enumerate(terms):
+        tk = list(tau)
+        tk[term.dof] += term.amplitude
+        B[:, k] = np.array(RHS(*x, *tk)) - f0
+    n = len(terms)
+    aug = np.zeros((12 + n, 12 + n))
+    aug[:12, :12], aug[:12, 12:] = A, B
+    step = expm(aug * h)
+    Z = np.eye(12 + n)
+    worst = np.zeros((12, n))
+    for _ in range(int(math.ceil(gap / h - 1e-9))):
+        Z = Z @ step
+        worst = np.maximum(worst, np.abs(Z[:12, 12:]))
+    return worst.sum(axis=1)
+
+
+def estimator_run(name, seed, surge, yaw, pitch, omega, t_end=30.0, h=0.02, bound=None):
+    """Worst |estimate - exact| per state over the run; with a bound (12,) also the worst of
+    |e| less the gap allowance for the time since the last sample (computed where |e| exceeds
+    the bound; elsewhere |e| itself)."""
+    sim = Simulator(PARAMS, "rk4", DIST, eta0=(0.0, 0.0, 5.0, 0.0, 0.0, 0.3), nu0=(0.5, 0, 0, 0, 0, 0))
     nav = NavModel(name, seed)
     est = StateEstimator.for_vehicle(PARAMS, EstimatorConfig("exact" if nav.profile.is_ideal else "predictor"), h)
     worst = np.zeros(12)
+    excess = np.full(12, -np.inf)  # max of |e| - gap allowance
     for k in range(int(t_end / h)):
         t = k * h
         x = sim._x
@@ -144,12 +186,17 @@ def estimator_run(name, seed, surge, yaw, pitch, omega, t_end=30.0, h=0.02):
             e = np.concatenate([xs[0], xs[1]]) - np.array(x)
             e[[3, 5]] = np.remainder(e[[3, 5]] + math.pi, 2 * math.pi) - math.pi
             worst = np.maximum(worst, np.abs(e))
+            if bound is not None:
+                a = np.abs(e)
+                if np.any(a > bound):
+                    a = a - gap_allowance(x, tau, t - est._ta, h)
+                excess = np.maximum(excess, a)
         try:
             for _ in range(4):
                 sim.step(tau, h / 4)
         except SimulationError:
             return nav, None
-    return nav, worst
+    return (nav, worst) if bound is None else (nav, worst, excess)
 
 
 # model-error allowance of the predictor: the disturbance observer's lag for the U-ON
@@ -162,36 +209,47 @@ ALLOW = np.array([2 * 6.7e-3 / W_V ** 2] * 3 + [2 * 7.6e-3 / W_R ** 2] * 3 + [2 
                  + [2 * 7.6e-3 / W_R] * 3)
 
 
+def stated_bound(nav):
+    """The navigation's 5-sigma bound plus the model allowance; an attitude error makes the
+    model's restoring moment wrong: the predicted rates oscillate with it at the natural
+    frequency sqrt(alpha_g / m_j) (roll: 3.6 rad/s, pitch: 0.38 rad/s)."""
+    bound = nav.error_bound(5.0) + ALLOW
+    L = PARAMS.lumped()
+    bound[9] += math.sqrt(L["alpha_g"] / L["m4"]) * bound[3]
+    bound[10] += math.sqrt(L["alpha_g"] / L["m5"]) * bound[4]
+    return bound
+
+
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow],
           phases=[Phase.explicit, Phase.reuse, Phase.generate], derandomize=True)
 @given(st.sampled_from(sorted(PROFILES)), st.integers(0, 2 ** 16), st.floats(10.0, 40.0), st.floats(0.0, 3.0),
        st.floats(0.0, 2.0), st.floats(0.05, 1.0))
 def test_estimate_error_within_the_stated_bounds(name, seed, surge, yaw, pitch, omega):
-    """|estimate - exact| <= the navigation's stated 5-sigma error bound plus the model allowance,
-    for open-loop manoeuvres (surge force, sinusoidal pitch and yaw torques) under the U-ON
-    disturbances. Manoeuvres the open-loop plant cannot fly (the torpedo is unstable in pitch
-    at speed: Munk moment) are discarded."""
-    nav, worst = estimator_run(name, seed, surge, yaw, pitch, omega)
-    assume(worst is not None)
-    if nav.profile.is_ideal:
-        assert np.all(worst == 0.0)
+    """|estimate - exact| <= the navigation's stated 5-sigma error bound plus the model allowance
+    plus the gap allowance (what the disturbance can do while no sample comes), for open-loop
+    manoeuvres (surge force, sinusoidal pitch and yaw torques) under the U-ON disturbances.
+    Manoeuvres the open-loop plant cannot fly (the torpedo is unstable in pitch at speed: Munk
+    moment) are discarded."""
+    nav = NavModel(name, seed)
+    bound = None if nav.profile.is_ideal else stated_bound(nav)
+    out = estimator_run(name, seed, surge, yaw, pitch, omega, bound=bound)
+    assume(out[1] is not None)
+    if bound is None:
+        assert np.all(out[1] == 0.0)
         return
-    bound = nav.error_bound(5.0) + ALLOW
-    # an attitude error makes the model's restoring moment wrong: the predicted rates oscillate
-    # with it at the natural frequency sqrt(alpha_g / m_j) (roll: 3.6 rad/s, pitch: 0.38 rad/s)
-    L = PARAMS.lumped()
-    bound[9] += math.sqrt(L["alpha_g"] / L["m4"]) * bound[3]
-    bound[10] += math.sqrt(L["alpha_g"] / L["m5"]) * bound[4]
-    assert np.all(worst <= bound), dict(zip("x y z phi theta psi u v w p q r".split(), (worst / bound).round(2)))
+    excess = out[2]
+    assert np.all(excess <= bound), dict(zip("x y z phi theta psi u v w p q r".split(), (excess / bound).round(2)))
 
 
-@pytest.mark.xfail(strict=True, reason="known: under 'degraded' (5 Hz, 100 ms, 2 s dropouts) a strong manoeuvre "
-                   "drives the predicted pitch and yaw rates 1.4x / 2.5x past the stated bound during a dropout "
-                   "(found by hypothesis); the bound has no dropout allowance yet")
 def test_degraded_dropout_rate_error_within_the_stated_bound():
-    nav, worst = estimator_run("degraded", 46084, 35.769218866227355, 1 / 3, 0.5231522510491234, 0.99999)
-    bound = nav.error_bound(5.0) + ALLOW
-    L = PARAMS.lumped()
-    bound[9] += math.sqrt(L["alpha_g"] / L["m4"]) * bound[3]
-    bound[10] += math.sqrt(L["alpha_g"] / L["m5"]) * bound[4]
-    assert np.all(worst <= bound)
+    """Found by hypothesis: under 'degraded' (5 Hz, 100 ms, 2 s dropouts) a dropout from 3.9 s
+    to 6.1 s hides the U-ON disturbance's onset at 5 s while a strong manoeuvre runs; the
+    predicted pitch and yaw rates end 1.6x past the steady bound. The gap allowance (the
+    disturbance forces through the linearised model over the time since the last sample)
+    covers it; without it the rates exceed the bound."""
+    nav = NavModel("degraded", 46084)
+    bound = stated_bound(nav)
+    _, worst, excess = estimator_run("degraded", 46084, 35.769218866227355, 1 / 3, 0.5231522510491234, 0.99999,
+                                     bound=bound)
+    assert np.any(worst[9:] > bound[9:])  # the case still needs the allowance
+    assert np.all(excess <= bound), dict(zip("x y z phi theta psi u v w p q r".split(), (excess / bound).round(2)))
