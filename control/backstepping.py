@@ -32,6 +32,17 @@ the saturated channels (surge: theta_1 and the surge bounds, driven by u~; roll/
 the terms driven by that row of v2~), so the estimates do not wind up while the actuator
 cannot deliver what the law asks. ``Diagnostics.saturated`` names the clipped DOFs. With
 ``tau_limits=None`` (default) the step is unchanged bit for bit.
+
+Passive roll (``roll="passive"``, for vehicles with no roll actuator, e.g. REMUS 100; the
+dissertation assumes a roll moment): roll is left to the vehicle's metacentric
+restoring moment alpha_g sin(phi) and its damping, which keep it bounded and decaying.
+phi then drops out of the Lyapunov function: V_2 keeps (gamma_1, gamma_2) and the pitch
+and yaw rate errors only, so the desired roll rate is the measured one (p_d = p,
+v2~_1 = 0, no roll adaptation), tau_p = 0, and the cross terms J2^T eta_gamma of
+(5.202) lose their phi column: tau_q gets -(cos phi gamma_1 + sin phi / cos theta
+gamma_2), tau_r -(-sin phi gamma_1 + cos phi / cos theta gamma_2). q_d, r_d of (5.194)
+already solve theta_dot, psi_dot for the current phi, so pitch and yaw follow the path
+at any roll angle the vehicle settles at (e.g. the propeller's torque heel).
 """
 
 from __future__ import annotations
@@ -196,8 +207,12 @@ class BacksteppingController:
     disturbance_bound: per-DOF |tau_d| bounds of the disturbance model.
     """
 
-    def __init__(self, gains: UnderactuatedGains, lumped: dict, disturbance_bound=(1.0,) * 6, tau_limits=None):
+    def __init__(self, gains: UnderactuatedGains, lumped: dict, disturbance_bound=(1.0,) * 6, tau_limits=None,
+                 roll: str = "actuated"):
         self.gains = g = gains
+        if roll not in ("actuated", "passive"):
+            raise ValueError(f"roll must be 'actuated' or 'passive', got {roll!r}")
+        self.passive_roll = roll == "passive"
         self.tau_limits = None
         if tau_limits is not None:
             lo, hi = (np.asarray(b, float).reshape(6) for b in tau_limits)
@@ -272,6 +287,13 @@ class BacksteppingController:
         if ae < 0.05 * de:
             return self._fallback(nu, state, diag, f"a_e/d_e = {ae / de:.3f}: target straight above/below")
         if a1 < 0.05 * de:
+            if ref.final and math.dist(ref.end_point if hasattr(ref, "end_point") else _end_point(ref),
+                                       (pdx, pdy, pdz)) < g.taper_distance:
+                # the vehicle has caught up with the target slowing to a stop at the final path end
+                # (a vehicle that cannot brake as fast as the taper): arrived, not a fault
+                diag.arrived = diag.at_end = True
+                diag.sigma_dot = 0.0
+                return rate_damping(nu, g.fallback_rate_gain), state, diag
             return self._fallback(nu, state, diag, f"a_1/d_e = {a1 / de:.3f}: virtual target not ahead")
         n2 = tx * tx + ty * ty + tz * tz
         n = math.sqrt(n2)
@@ -334,7 +356,7 @@ class BacksteppingController:
         psad = (xe * eyd - ye * exd) / ae2
         k21, k22, k23 = self._K2
         y0, y1, y2 = -k21 * phi, -thad - k22 * g1, psad - k23 * g2  # -f_gamma - K2 eta_gamma
-        pd_ = y0 - st * y2  # (5.194) with J2^{-1} (FIX-11)
+        pd_ = p if self.passive_roll else y0 - st * y2  # (5.194) with J2^{-1} (FIX-11); passive: p_d = p
         qd_ = cf * y1 + sf * ct * y2
         rd_ = -sf * y1 + cf * ct * y2
         w1, w2, w3 = p - pd_, q - qd_, r - rd_  # v2_tilde (5.193)
@@ -381,9 +403,14 @@ class BacksteppingController:
         k31, k32, k33 = self._K3
         # (5.202): tau_2 = -K3 v2~ - J2^T eta_gamma - F theta3 - G_theta
         e2 = (Ftheta + Gtheta).tolist()
-        tau_p = -k31 * w1 - phi - e2[0]
-        tau_q = -k32 * w2 - (sf * tt * phi + cf * g1 + sf / ct * g2) - e2[1]
-        tau_r = -k33 * w3 - (cf * tt * phi - sf * g1 + cf / ct * g2) - e2[2]
+        if self.passive_roll:  # phi is not in V_2: no roll moment, no phi column in J2^T eta_gamma
+            tau_p = 0.0
+            tau_q = -k32 * w2 - (cf * g1 + sf / ct * g2) - e2[1]
+            tau_r = -k33 * w3 - (-sf * g1 + cf / ct * g2) - e2[2]
+        else:
+            tau_p = -k31 * w1 - phi - e2[0]
+            tau_q = -k32 * w2 - (sf * tt * phi + cf * g1 + sf / ct * g2) - e2[1]
+            tau_r = -k33 * w3 - (cf * tt * phi - sf * g1 + cf / ct * g2) - e2[2]
         if not (math.isfinite(tau_u) and math.isfinite(tau_p) and math.isfinite(tau_q) and math.isfinite(tau_r)):
             return self._fallback(nu, state, diag, "non-finite control output")
         tau = np.array([tau_u, 0.0, 0.0, tau_p, tau_q, tau_r])

@@ -33,20 +33,20 @@ def holding(gains: UnderactuatedGains, speed: float) -> UnderactuatedGains:
 
 
 def gains_for_rate(lumped: dict, rate_hz: float, *, speed: float, delta: float, k1: float, c_u: float, k2, k3,
-                   disturbance_bound) -> tuple[UnderactuatedGains, str]:
+                   disturbance_bound, roll: str = "actuated") -> tuple[UnderactuatedGains, str]:
     """The section 7.1.2 gains with the given overrides, admissible at ``rate_hz``; and the report."""
     base = UnderactuatedGains.u_on()
     auto = k3 == "auto"
     g = replace(base, delta=delta, k1=k1, c_u=c_u, K2=tuple(k2), K3=base.K3 if auto else tuple(float(k) for k in k3))
     g = holding(g, speed)
-    rep = check(g, lumped, rate_hz, disturbance_bound)
+    rep = check(g, lumped, rate_hz, disturbance_bound, roll)
     if rep.admissible:
         return g, rep.explain()
     if not auto:
         raise GainError("the configured gains are not admissible at the control rate "
                         "(set control.k3 = \"auto\" or lower them):\n" + rep.explain())
     try:
-        g2, rep2 = admissible_gains(g, lumped, rate_hz, disturbance_bound)
+        g2, rep2 = admissible_gains(g, lumped, rate_hz, disturbance_bound, roll)
     except ValueError as e:
         raise GainError(f"control rate {rate_hz:g} Hz: {e}") from None
     lowered = [f"  {a.name}: {a.gain:g} lowered to {b.gain:.4g} for {rate_hz:g} Hz (as printed it would give "

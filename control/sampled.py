@@ -9,6 +9,9 @@ sum_i g_ji^2 theta4_i^2 / eps_ji with the bound estimate at its ceiling
 varpi_M + eps (VALIDATED-FIX 2), counted for the unit entries of G (the b_ji
 terms vanish when the vehicle points at the target).
 
+With passive roll (no roll actuator, ``roll="passive"``) the law has no roll loop and
+the roll check is left out: roll is the plant's own restoring mode.
+
 ``check`` reports every loop; ``admissible_gains`` lowers each k_3j (and c_u)
 to the largest value with h k_eff / m <= 1. A gain set is *admissible* when
 every loop satisfies that bound.
@@ -67,7 +70,8 @@ def _robust(ctrl: BacksteppingController, idx: int, eps: float) -> float:
     return top * top / eps
 
 
-def check(gains: UnderactuatedGains, lumped: dict, rate_hz: float, disturbance_bound=(1.0,) * 6) -> RateReport:
+def check(gains: UnderactuatedGains, lumped: dict, rate_hz: float, disturbance_bound=(1.0,) * 6,
+          roll: str = "actuated") -> RateReport:
     if not rate_hz > 0:
         raise ValueError(f"control rate must be > 0 Hz, got {rate_hz}")
     h = 1.0 / rate_hz
@@ -77,6 +81,8 @@ def check(gains: UnderactuatedGains, lumped: dict, rate_hz: float, disturbance_b
                        0.0)]
     # unit entries of G: theta4 indices 0 (roll), 4 (pitch), 8 (yaw); scalars offset 56
     for j, nm in enumerate(("roll (k31)", "pitch (k32)", "yaw (k33)")):
+        if j == 0 and roll == "passive":
+            continue
         m, d = L[f"m{j + 4}"], L[f"d{j + 4}"]
         k = gains.K3[j]
         loops.append(LoopCheck(nm, k, k + d + _robust(ctrl, 56 + 4 * j, gains.eps_tau), m, 0.0))
@@ -85,9 +91,9 @@ def check(gains: UnderactuatedGains, lumped: dict, rate_hz: float, disturbance_b
 
 
 def admissible_gains(gains: UnderactuatedGains, lumped: dict, rate_hz: float,
-                     disturbance_bound=(1.0,) * 6) -> tuple[UnderactuatedGains, RateReport]:
+                     disturbance_bound=(1.0,) * 6, roll: str = "actuated") -> tuple[UnderactuatedGains, RateReport]:
     """Lower c_u and each k_3j to the largest value with h k_eff / m <= 1 (never raise them)."""
-    rep = check(gains, lumped, rate_hz, disturbance_bound)
+    rep = check(gains, lumped, rate_hz, disturbance_bound, roll)
     h = 1.0 / rate_hz
     new = []
     for lp in rep.loops:
@@ -97,5 +103,7 @@ def admissible_gains(gains: UnderactuatedGains, lumped: dict, rate_hz: float,
             raise ValueError(f"{lp.name}: no positive gain is admissible at {rate_hz:g} Hz "
                              f"(damping and robust term alone give h k_eff/m = {h * extra / lp.inertia:.3g})")
         new.append(float(min(lp.gain, kmax)))
+    if roll == "passive":  # no roll loop: k31 is unused, kept as given
+        new.insert(1, gains.K3[0])
     g2 = replace(gains, c_u=new[0], K3=(new[1], new[2], new[3]))
-    return g2, check(g2, lumped, rate_hz, disturbance_bound)
+    return g2, check(g2, lumped, rate_hz, disturbance_bound, roll)

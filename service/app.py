@@ -41,7 +41,7 @@ from .protocol import MissionChanged, MissionProtocol, Send, SetCurrent, Status,
 from .mission.store import MissionStore, StoreError
 from .telemetry import Snapshot, Telemetry, global_position
 from .navigation import Navigation
-from .vehicle import max_speed, tau_limits, turn_radius
+from .vehicle import cruise, max_speed, roll_mode, tau_limits, turn_radius
 
 __all__ = ["Service", "build_gains", "GainError", "statustext_chunks", "MODE_NAMES"]
 
@@ -50,11 +50,14 @@ REPEAT_TEXT_S = 1.0  # the same STATUSTEXT is sent at most once a second (refusa
 NAV_TIMEOUT = 0.5  # s without a valid navigation state at start before the failsafe (zero thrust until then)
 
 
-def build_gains(cfg: dict, lumped: dict):
-    """The control gains for the configured rate (``control.gains.gains_for_rate``) and the report."""
+def build_gains(cfg: dict, params):
+    """The control gains for the configured rate and this preset (``control.gains.gains_for_rate``;
+    "auto" speed and delta resolved by ``vehicle.cruise``, passive roll where the preset has no roll
+    actuator) and the report."""
     c = cfg["control"]
-    return gains_for_rate(lumped, c["rate_hz"], speed=c["speed"], delta=c["delta"], k1=c["k1"], c_u=c["c_u"],
-                          k2=c["k2"], k3=c["k3"], disturbance_bound=c["disturbance_bound"])
+    speed, delta = cruise(params, c)
+    return gains_for_rate(params.lumped(), c["rate_hz"], speed=speed, delta=delta, k1=c["k1"], c_u=c["c_u"],
+                          k2=c["k2"], k3=c["k3"], disturbance_bound=c["disturbance_bound"], roll=roll_mode(params))
 
 
 def statustext_chunks(severity: int, text: str, text_id: int) -> list:
@@ -82,14 +85,15 @@ class Service:
         params = params if params is not None else backend.params  # the service owns the vehicle parameters
         self.params = params
         lumped = params.lumped()
-        self.gains, gain_report = build_gains(cfg, lumped)
+        self.gains, gain_report = build_gains(cfg, params)
         for line in gain_report.splitlines():
             logs.event("gains", detail=line.strip())
+        speed, _ = cruise(params, c)
         self.max_speed = max_speed(params)
-        if c["speed"] > self.max_speed:
-            raise GainError(f"control.speed {c['speed']:g} m/s is above what {params.name} can hold "
+        if speed > self.max_speed:
+            raise GainError(f"control.speed {speed:g} m/s is above what {params.name} can hold "
                             f"({self.max_speed:.2f} m/s at 80 % of its thrust)")
-        r_min = turn_radius(params, c["speed"], ms["design_current"]) if ms["turn_radius"] == "auto" else ms["turn_radius"]
+        r_min = turn_radius(params, speed, ms["design_current"]) if ms["turn_radius"] == "auto" else ms["turn_radius"]
         self.limits = MissionLimits(turn_radius=r_min, max_climb_deg=ms["max_climb_deg"], spacing=ms["spacing"],
                                     acceptance=ms["acceptance_radius"], max_first_distance=ms["max_first_distance"],
                                     reacquire_max=ms["reacquire_max"], home_rule=m["home_item"],
@@ -107,11 +111,11 @@ class Service:
         kind = nv["estimator"] if nv["estimator"] != "auto" else ("exact" if nv["profile"] == "ideal" else "predictor")
         self.nav = Navigation(params, kind, self.period)
         try:
-            limits = tau_limits(params)
+            limits = tau_limits(params, speed=speed)
         except ValueError:
-            limits = None  # actuator models: the allocation bounds tau (and reports saturation)
+            limits = None  # general columns: the allocation bounds tau (and reports saturation)
         self.executor = Executor(lumped, self.gains, c["disturbance_bound"], c["window"], c["planner"], self.limits,
-                                 c["speed"], limits, None if kind == "exact" else self.nav.config)
+                                 speed, limits, None if kind == "exact" else self.nav.config, roll_mode(params))
         self.executor.items, self.executor.home = items, home
         self.protocol = MissionProtocol(self.sysid, self.compid, items, m["max_items"], m["local_int_scale"],
                                         clear_guard=lambda: self.commander.clear_guard(), deferred_commit=True,
@@ -367,7 +371,7 @@ class Service:
             tau = rate_damping(nu, self.executor.base_gains.fallback_rate_gain)
         self.step_count += 1
         try:
-            self.last_alloc = self.alloc.allocate(tau)
+            self.last_alloc = self.alloc.allocate(tau, nu)  # fins: lift at the vehicle's speed
             self.tau = self.last_alloc.tau
             self.nav.command(self.t, self.tau)  # what the actuators deliver, saturation included
             self.backend.apply(ActuatorCommand(self.last_alloc.tau, self.last_alloc.command,

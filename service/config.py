@@ -12,7 +12,9 @@ Sections and keys (defaults in ``DEFAULTS``):
 [telemetry] rate of each stream in Hz (0 = off)
 [control]   rate_hz (default: the sampled-data check's admissible default, 50),
             window (way-points per planning window), planner ("bspline"|"quintic"),
-            speed (the surge speed held, m/s; u0* = speed exp(u3* delta)), delta, k1, c_u, k2 (the section 7.1.2 set by default),
+            speed (the surge speed held, m/s; u0* = speed exp(u3* delta); "auto": the
+            preset's cruise_speed, else the dissertation's 0.6344), delta (m; "auto": 0.22
+            x speed / 0.6344, the dissertation's look-ahead time), k1, c_u, k2 (the section 7.1.2 set by default),
             k3 ("auto": the dissertation's 580 on every axis, lowered where the
             sampled-data check requires it at rate_hz; or 3 explicit gains, which
             the service refuses to run if the check rejects them),
@@ -62,7 +64,7 @@ DEFAULTS: dict = {
     "telemetry": {"heartbeat": 1.0, "sys_status": 1.0, "attitude": 10.0, "local_position_ned": 5.0,
                   "global_position_int": 5.0, "vfr_hud": 2.0, "nav_controller_output": 2.0, "mission_current": 1.0,
                   "servo_output_raw": 5.0, "named_value_float": 2.0},
-    "control": {"rate_hz": 50.0, "window": 7, "planner": "bspline", "speed": 0.6344, "delta": 0.22, "k1": 0.1,
+    "control": {"rate_hz": 50.0, "window": 7, "planner": "bspline", "speed": "auto", "delta": "auto", "k1": 0.1,
                 "c_u": 1.0, "k2": [0.1, 0.1, 0.1], "k3": "auto",
                 "disturbance_bound": [1.0, 1.0, 2.0, 0.0, 0.0, 1.0]},
     "mission": {"turn_radius": "auto", "design_current": 0.3, "max_climb_deg": 25.0, "spacing": 3.0, "acceptance_radius": 2.0,
@@ -100,6 +102,10 @@ def _check(base: dict, new: dict, where: str) -> None:
             if not (v == "auto" or (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and x > 0
                                                                                for x in v))):
                 raise ConfigError(f"{key} must be \"auto\" or a list of 3 positive numbers, got {v!r}")
+            continue
+        if key in ("control.speed", "control.delta"):
+            if not (v == "auto" or (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0)):
+                raise ConfigError(f"{key} must be \"auto\" or a positive number, got {v!r}")
             continue
         if key == "mission.turn_radius":
             if not (v == "auto" or (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0)):
@@ -177,8 +183,6 @@ def _validate(c: dict) -> None:
             raise ConfigError(f"{key} must be > 0, got {v}")
 
     pos("control.rate_hz", c["control"]["rate_hz"])
-    pos("control.speed", c["control"]["speed"])
-    pos("control.delta", c["control"]["delta"])
     pos("sitl.plant_step", c["sitl"]["plant_step"])
     if c["control"]["window"] < 4:
         raise ConfigError(f"control.window must be >= 4, got {c['control']['window']}")

@@ -121,8 +121,9 @@ def _target(leg: Leg, key: int) -> Target:
 class Executor:
     def __init__(self, lumped: dict, gains: UnderactuatedGains, disturbance_bound=(1.0,) * 6, window: int = 7,
                  kind: str = "bspline", limits: MissionLimits | None = None, speed: float | None = None,
-                 tau_limits=None, offsets: EstimatorConfig | None = None):
+                 tau_limits=None, offsets: EstimatorConfig | None = None, roll: str = "actuated"):
         self.lumped, self.base_gains, self.bound = lumped, gains, disturbance_bound
+        self.roll = roll  # "passive" for a vehicle without a roll actuator (control/backstepping.py)
         self.tau_limits = tau_limits  # (lo, hi) per DOF: saturation inside the law, no wind-up (control)
         self.offsets = offsets  # with a navigation filter: the reference absorbs position-fix jumps
         self.saturated_ticks = 0
@@ -197,7 +198,7 @@ class Executor:
         self.path_ref = PlannedPath(self.feeder.path)
         self.ref = self.path_ref if self.offsets is None else OffsetReference(self.path_ref, self.offsets)
         self.ctrl = BacksteppingController(holding(self.base_gains, self.speed), self.lumped, self.bound,
-                                           self.tau_limits)
+                                           self.tau_limits, self.roll)
         fresh = self.ctrl.initial_state(0.0, 0.0)  # estimates start at the nominal values
         self.state = fresh if keep is None else replace(keep, sigma=0.0)
         self.t0 = t

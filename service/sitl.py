@@ -2,8 +2,11 @@
 
 Implements ``backend.Backend``: ``read()`` gives the simulator's state (exact,
 or through a navigation model: rate, latency, noise, fix jumps), ``apply()``
-holds the tick's command (the achieved tau of the service's allocation) and
-``advance(dt)`` integrates the plant with it. The vehicle starts at rest in the
+holds the tick's command and ``advance(dt)`` integrates the plant with it: for a
+preset with actuator models (REMUS 100: fins and a propeller) the per-actuator
+commands (rad, rpm) through the actuators' dynamics, lift at the flow speed and
+thrust from the advance number; for unit-column actuators (the dissertation's
+torpedo) the achieved tau of the service's allocation. The vehicle starts at rest in the
 water, i.e. drifting with the current (nu is over ground).
 """
 
@@ -29,9 +32,13 @@ class SitlBackend:
         c, s = math.cos(psi), math.sin(psi)
         cn, ce, cd = (float(v) for v in current)
         nu0 = [c * cn + s * ce, -s * cn + c * ce, cd, 0.0, 0.0, 0.0]
-        self.sim = Simulator(params, integrator, dist, current, eta0=[x, y, z, 0.0, 0.0, psi], nu0=nu0)
+        acts = params.actuators.get("underactuated", ())
+        self.models = any(getattr(a, "kind", "column") != "column" for a in acts)
+        self.sim = Simulator(params, integrator, dist, current, eta0=[x, y, z, 0.0, 0.0, psi], nu0=nu0,
+                             actuators="underactuated" if self.models else None)
         self.plant_step = plant_step
         self.tau = (0.0,) * 6
+        self.command = np.zeros(len(acts)) if self.models else None
         self.nav = nav  # vehicle_sim.navigation.NavModel, or None for the exact state
         self._last: NavState | None = None
 
@@ -54,9 +61,16 @@ class SitlBackend:
 
     def apply(self, command: ActuatorCommand) -> None:
         self.tau = tuple(float(v) for v in command.tau)
+        if self.models:
+            self.command = np.asarray(command.command, float)
 
     def advance(self, dt: float) -> None:
         n = max(1, math.ceil(dt / self.plant_step - 1e-9))
+        if self.models:
+            self.sim.step_commands(self.command, dt / n)  # holds the command for the remaining sub-steps
+            for _ in range(n - 1):
+                self.sim.step((0.0,) * 6, dt / n)
+            return
         for _ in range(n):
             self.sim.step(self.tau, dt / n)
 
@@ -64,7 +78,9 @@ class SitlBackend:
         """The local frame's origin moved: the same vehicle at ``eta[:3] + shift``."""
         eta = self.sim.eta
         eta[:3] += np.asarray(shift, float)
-        self.sim.reset(eta, self.sim.nu, self.sim.t)
+        self.sim.reset(eta, self.sim.nu, self.sim.t, self.sim.actuator_state if self.models else None)
 
     def close(self) -> None:
         self.tau = (0.0,) * 6
+        if self.models:
+            self.command = np.zeros_like(self.command)

@@ -1,4 +1,4 @@
-"""What the mission stage needs to know of the vehicle: top speed and minimum turn radius.
+"""What the mission stage needs to know of the vehicle: cruise speed, top speed, minimum turn radius.
 
 Both are derived from the preset's lumped torpedo parameters (3.49) and its
 actuator limits, so another preset gets its own figures:
@@ -11,6 +11,10 @@ actuator limits, so another preset gets its own figures:
   vehicle side-slips with v. The controller keeps the path only while the
   side-slip angle stays moderate; with beta_max = 12 deg (|v| = U tan beta_max)
   R_min = m1 U^2 / (d2 |v| + d_v v^2), never below two vehicle lengths.
+* **Rudder authority** (actuator-model presets, whose fin moments are small and
+  scale with U^2): never tighter than the steady turning circle the vehicle flies
+  at 2/3 of full rudder (vehicle_sim's turning-circle manoeuvre), so a third of
+  the rudder's travel stays for the controller. REMUS 100: 24.5 m.
 * **In a current** c the path is fixed to the ground while the vehicle turns in
   the water: where the current follows, the ground speed is U + c and the same
   ground curvature needs (U + c)^2 / U^2 times the water-relative curvature. The
@@ -19,6 +23,15 @@ actuator limits, so another preset gets its own figures:
   lawnmower and random 3-D sets in 0.3 m/s from four directions with the U-ON
   disturbances complete with R = 13 m at U = 0.63 m/s and fault repeatedly with
   the still-water 6 m.
+* **Cruise speed and look-ahead** (control.speed / control.delta = "auto"): the
+  preset's ``cruise_speed`` (the dissertation's 0.6344 m/s when it has none), and
+  delta = 0.22 m x speed / 0.6344 m/s: the dissertation's look-ahead *time* (0.35 s)
+  kept at any speed. The torpedo's defaults are the dissertation's exactly.
+* **Roll**: a preset whose underactuated set cannot make a roll moment (REMUS 100:
+  fins and a propeller) runs the law with passive roll (control/backstepping.py).
+* **tau limits** the law saturates at: per DOF, the sum of what each actuator gives
+  at its limits; for actuator models at the cruise speed (fin moments scale with
+  U^2, the propeller with the advance number there).
 """
 
 from __future__ import annotations
@@ -27,10 +40,31 @@ import math
 
 import numpy as np
 
-__all__ = ["max_speed", "turn_radius", "tau_limits", "BETA_MAX_DEG", "THRUST_RESERVE"]
+__all__ = ["max_speed", "turn_radius", "tau_limits", "cruise", "roll_mode", "BETA_MAX_DEG", "THRUST_RESERVE",
+           "DISSERTATION_SPEED", "DISSERTATION_DELTA"]
 
 BETA_MAX_DEG = 12.0
 THRUST_RESERVE = 0.8
+DISSERTATION_SPEED = 0.6344  # m/s, section 7.1.2
+DISSERTATION_DELTA = 0.22  # m, section 7.1.2
+
+
+def cruise(params, control: dict) -> tuple[float, float]:
+    """(speed, delta) of the [control] section with "auto" resolved for this preset."""
+    speed = control["speed"]
+    if speed == "auto":
+        speed = params.cruise_speed or DISSERTATION_SPEED
+    delta = control["delta"]
+    if delta == "auto":
+        delta = DISSERTATION_DELTA * (speed / DISSERTATION_SPEED)
+    return float(speed), float(delta)
+
+
+def roll_mode(params) -> str:
+    """"actuated" when the underactuated set serves the roll moment, else "passive"."""
+    from ..vehicle_sim import Allocation
+
+    return "actuated" if 3 in Allocation.from_params(params).served else "passive"
 
 
 def max_speed(params) -> float:
@@ -50,14 +84,50 @@ def turn_radius(params, speed: float, current: float = 0.0) -> float:
     L = params.lumped()
     v = speed * math.tan(math.radians(BETA_MAX_DEG))
     side = L["d2"] * v + L["d_v"] * v * v
-    still = max(L["m1"] * speed * speed / side, 2.0 * params.length)
+    still = max(L["m1"] * speed * speed / side, 2.0 * params.length, rudder_radius(params))
     return still * ((speed + current) / speed) ** 2
 
 
-def tau_limits(params, actuator_set: str = "underactuated"):
-    """Per-DOF (lo, hi) of tau from actuators that each act on one DOF (unit columns); ValueError otherwise."""
+_RUDDER: dict = {}
+
+
+def rudder_radius(params) -> float:
+    """Steady turning radius at 2/3 rudder for actuator-model presets (0 for unit columns); cached."""
+    if not any(getattr(a, "kind", "column") != "column" for a in params.actuators.get("underactuated", ())):
+        return 0.0
+    key = id(params)
+    if key not in _RUDDER:
+        from ..vehicle_sim.replay import manoeuvre
+
+        _RUDDER[key] = (params, 0.5 * manoeuvre("turning-circle", params)["steady_turning_diameter_m"])
+    return _RUDDER[key][1]
+
+
+def tau_limits(params, actuator_set: str = "underactuated", speed: float | None = None):
+    """Per-DOF (lo, hi) of tau: unit-column actuators add their limits to their DOF; actuator models
+    (fins, propellers, thrusters) give each served DOF the sum over actuators of their effort at its
+    limits at ``speed`` (default the preset's cruise or nominal speed); other DOFs get (0, 0).
+    ValueError for columns acting on several DOFs."""
+    from ..vehicle_sim import Allocation
+
+    acts = params.actuators.get(actuator_set, ())
+    if any(getattr(a, "kind", "column") != "column" for a in acts):
+        alloc = Allocation.from_params(params, actuator_set)
+        U = speed or params.cruise_speed or params.nominal_speed
+        B = alloc.effort_matrix(U)
+        elo, ehi = alloc.lo.copy(), alloc.hi.copy()
+        for k, a in enumerate(alloc.actuators):  # effort of propellers and thrusters is thrust
+            if a.kind == "propeller":
+                elo[k], ehi[k] = (a.thrust_torque(params.rho, U, n)[0] for n in (a.min, a.max))
+            elif a.kind == "thruster":
+                elo[k], ehi[k] = a.thrust(a.min), a.thrust(a.max)
+        lo, hi = np.zeros(6), np.zeros(6)
+        for d in alloc.served:
+            ends = np.stack([B[d] * elo, B[d] * ehi])
+            lo[d], hi[d] = float(ends.min(axis=0).sum()), float(ends.max(axis=0).sum())
+        return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
     lo, hi = np.zeros(6), np.zeros(6)
-    for a in params.actuators.get(actuator_set, ()):
+    for a in acts:
         col = np.asarray(getattr(a, "column", ()), float)
         nz = np.flatnonzero(col)
         if len(nz) != 1 or col[nz[0]] != 1.0:

@@ -25,7 +25,7 @@ class Rig:
     def __init__(self, items=()):
         cfg = load_config(None)
         lumped = load_preset().lumped()
-        gains, _ = build_gains(cfg, lumped)
+        gains, _ = build_gains(cfg, load_preset())
         self.executor = Executor(lumped, gains, cfg["control"]["disturbance_bound"], 7, "bspline",
                                  MissionLimits(turn_radius=6.0), 0.6344)
         self.items = tuple(items)

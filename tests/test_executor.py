@@ -21,7 +21,7 @@ def make(speed=0.6344, start=(0.0, 0.0, 1.0, 0.0), **limits):
     cfg = load_config(None, [{"control": {"speed": speed}}])
     be = SitlBackend(load_preset(), start=start)
     lumped = be.params.lumped()
-    gains, _ = build_gains(cfg, lumped)
+    gains, _ = build_gains(cfg, be.params)
     ex = Executor(lumped, gains, cfg["control"]["disturbance_bound"], 7, "bspline",
                   MissionLimits(turn_radius=limits.pop("turn_radius", 6.0), **limits), speed)
     return be, ex

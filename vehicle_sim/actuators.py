@@ -459,7 +459,14 @@ class Allocation:
         nu_r = np.array([self.params.nominal_speed, 0, 0, 0, 0, 0]) if nu is None else np.asarray(nu, float)
         speed = float(np.linalg.norm(nu_r[:3]))
         B = self.effort_matrix(speed) if nu is not None else self.B
-        served = self.served if nu is None else self._served_dofs(B)
+        # which DOFs are served changes only where fins lose their authority (U^2): below 10 % of the
+        # nominal speed (1 % of the fin authority) they count as absent
+        if nu is None or speed >= 0.1 * self.params.nominal_speed:
+            served = self.served
+        else:
+            if getattr(self, "_served_slow", None) is None:
+                self._served_slow = self._served_dofs(self.effort_matrix(0.0))
+            served = self._served_slow
         if not served:  # e.g. fins only at rest
             cmd = np.zeros(len(self.actuators))
             return AllocationResult(cmd, cmd, np.zeros(len(cmd), bool), self.set.forces(nu_r, cmd))

@@ -8,7 +8,7 @@ constant, each switched on at its own start time (read literally:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 __all__ = ["Term", "Disturbance", "u_off_disturbance", "u_on_disturbance", "f_geso_disturbance"]
 
@@ -45,6 +45,10 @@ class Disturbance:
             if t >= k.start:
                 out[k.dof] += k.amplitude * math.sin(k.omega * t + k.phase)
         return out
+
+    def scaled(self, factors) -> "Disturbance":
+        """Every term's amplitude times factors[dof] (e.g. to carry a disturbance to another vehicle)."""
+        return Disturbance(tuple(replace(k, amplitude=k.amplitude * float(factors[k.dof])) for k in self.terms))
 
     def bound(self) -> list[float]:
         """|tau_d,i(t)| <= bound_i (3.48)."""

@@ -150,6 +150,7 @@ class VehicleParams:
     hull: HullLiftDrag | None = None
     cross_flow: CrossFlow | None = None
     nominal_speed: float = 1.5  # m/s: speed at which allocation linearises fins when none is given
+    cruise_speed: float | None = None  # m/s: the speed missions are flown at (control.speed = "auto"); None: the dissertation's
 
     # -- derived matrices --------------------------------------------------
     @property
@@ -417,6 +418,12 @@ def _parse(data: dict, where: str) -> VehicleParams:
         nominal = float(veh["nominal_speed"])
         if not nominal > 0:
             raise ParameterError(where, "vehicle.nominal_speed", "must be > 0 (m/s)")
+    cruise = None
+    if "cruise_speed" in veh:
+        cruise = veh["cruise_speed"]
+        if isinstance(cruise, bool) or not isinstance(cruise, (int, float)) or not cruise > 0:
+            raise ParameterError(where, "vehicle.cruise_speed", f"must be > 0 (m/s), got {cruise!r}")
+        cruise = float(cruise)
     from .actuators import parse_actuator
 
     actuators = {}
@@ -441,7 +448,7 @@ def _parse(data: dict, where: str) -> VehicleParams:
         actuators[set_name] = tuple(acts)
     params = VehicleParams(str(veh["name"]), veh["provenance"], rho, g, length, radius, mass, inertia, r_g, r_b,
                            volume, added, lin, quad, actuators, str(veh.get("description", "")),
-                           munk, decay, hull, cross, nominal)
+                           munk, decay, hull, cross, nominal, cruise)
     try:
         np.linalg.cholesky(params.M)
     except np.linalg.LinAlgError:

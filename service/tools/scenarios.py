@@ -35,10 +35,11 @@ from typing import Callable
 import numpy as np
 
 from ...control import BacksteppingController, Diagnostics, PlannedPath, SpiralPath, UnderactuatedGains
+from ...control.gains import holding
 from ...planner import table_7_1
 from ...planner.feeder import RawSamples, SampleFeeder
-from ..vehicle import tau_limits
-from ...vehicle_sim import SimulationError, Simulator, load_preset
+from ..vehicle import roll_mode, tau_limits
+from ...vehicle_sim import Allocation, SimulationError, Simulator, load_preset
 from ...vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
 
 __all__ = ["Scenario", "RunResult", "SCENARIOS", "run", "scenario", "monte_carlo", "path_distance", "at_rate",
@@ -73,6 +74,7 @@ class Scenario:
     nav_jumps: tuple = ()  # ((t, (dx, dy, dz)), ...) injected position jumps
     estimator: object = None  # None: "exact" for the ideal profile, "predictor" otherwise; or an EstimatorConfig
     saturate: bool = False  # clip tau at the preset's actuator limits in the control step
+    nu0: tuple | None = None  # initial body velocity (None: at rest)
 
 
 def at_rate(sc: Scenario, rate_hz: float, h_plant: float | None = None) -> Scenario:
@@ -82,7 +84,8 @@ def at_rate(sc: Scenario, rate_hz: float, h_plant: float | None = None) -> Scena
     from ...control.sampled import admissible_gains
     from ...vehicle_sim import load_preset
 
-    gains, _ = admissible_gains(sc.gains, load_preset(sc.preset).lumped(), rate_hz, sc.disturbance_bound)
+    params = load_preset(sc.preset)
+    gains, _ = admissible_gains(sc.gains, params.lumped(), rate_hz, sc.disturbance_bound, roll_mode(params))
     hc = 1.0 / rate_hz
     hp = min(sc.h_plant, hc) if h_plant is None else h_plant
     return replace(sc, gains=gains, h_control=hc, h_plant=hp, integrator="rk4")
@@ -140,9 +143,9 @@ def _reference(sc: Scenario):
     raise ValueError(f"unknown path {sc.path!r}")
 
 
-def make_controller(sc: Scenario, lumped: dict, limits=None):
+def make_controller(sc: Scenario, lumped: dict, limits=None, roll: str = "actuated"):
     if sc.controller == "backstepping":
-        return BacksteppingController(sc.gains, lumped, sc.disturbance_bound, tau_limits=limits)
+        return BacksteppingController(sc.gains, lumped, sc.disturbance_bound, tau_limits=limits, roll=roll)
     if sc.controller == "ilos":
         from ...control.ilos import ILOSController
 
@@ -162,8 +165,12 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
     nominal = dict(lumped)
     if lumped_error is not None:
         nominal = {k: v * (1.0 + e) for (k, v), e in zip(lumped.items(), lumped_error)}
-    limits = tau_limits(params) if sc.saturate else None
-    ctrl = make_controller(sc, nominal, limits)
+    limits = tau_limits(params, speed=sc.gains.speed.u0 * math.exp(-sc.gains.speed.u3 * sc.gains.delta)) \
+        if sc.saturate else None
+    ctrl = make_controller(sc, nominal, limits, roll_mode(params))
+    # actuator models (fins, propeller): tau -> commands at the vehicle's speed, stepped through their dynamics
+    alloc = Allocation.from_params(params)
+    models = alloc.model
     ref, feeder = _reference(sc)
     nav = est = None
     if sc.nav is not None:
@@ -180,7 +187,8 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
         pc_used = est.position_correction
         cref = OffsetReference(ref, cfg)  # the reference the controller follows
     state = ctrl.initial_state(0.0, sc.estimate_error, sc.estimate_pattern)
-    sim = Simulator(params, sc.integrator, sc.disturbance, sc.current_ned, eta0=sc.eta0)
+    sim = Simulator(params, sc.integrator, sc.disturbance, sc.current_ned, eta0=sc.eta0, nu0=sc.nu0,
+                    actuators="underactuated" if models else None)
     T = sc.t_end if t_end is None else min(t_end, sc.t_end)
     n_sub = max(1, round(sc.h_control / sc.h_plant))
     hp = sc.h_control / n_sub
@@ -194,7 +202,7 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
     effort = _Effort(sc.transient, sc.h_control, limits)
     for k in range(n_ctrl):
         t = k * sc.h_control
-        x = sim._x
+        x = sim._x[:12]
         if nav is None:
             tau, state, d = ctrl.step(t, x[:6], x[6:], state, ref, sc.h_control)
         else:
@@ -233,8 +241,10 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
                 last_progress = t
                 progress(t, {"d_e": d.d_e, "sigma": state.sigma, "sigma_end": ref.sigma_range[1]})
         try:
-            for _ in range(n_sub):
-                sim.step(tau, hp)
+            if models:
+                sim.step_commands(alloc.allocate(tau, x[6:]).command, hp)
+            for _ in range(n_sub - 1 if models else n_sub):
+                sim.step(np.zeros(6) if models else tau, hp)
         except SimulationError as e:
             faults.append((round(t, 4), f"plant: {e}"))
             break
@@ -430,6 +440,24 @@ _add(Scenario(
     band=(0.1, 0.27),
     provenance={"way-points (x_3 = 17.10 typo fixed), W = 7, gains, speed profile, disturbances from 100 s, ode1": _DISS,
                 "vehicle (surrogate), step 1 ms, chord start velocity, feed schedule, start pose, bounds (2 N heave)": _REC}))
+def _inertia_ratio(a: str, b: str) -> np.ndarray:
+    """m_i of preset a over m_i of preset b (lumped (3.49)): scales forces to the same accelerations."""
+    la, lb = load_preset(a).lumped(), load_preset(b).lumped()
+    return np.array([la[f"m{i}"] / lb[f"m{i}"] for i in range(1, 7)])
+
+
+_R = _inertia_ratio("remus100", "torpedo-2.3m")
+_add(at_rate(replace(
+    SCENARIOS["U-ON"], name="U-ON-REMUS", preset="remus100", saturate=True, nu0=(1.5, 0.0, 0.0, 0.0, 0.0, 0.0),
+    gains=holding(replace(UnderactuatedGains.u_on(), delta=0.22 * 1.5 / 0.6344, taper_distance=2.0 * 1.5 / 0.6344), 1.5),
+    t_end=700.0,
+    disturbance=u_on_disturbance().scaled(_R), disturbance_bound=tuple(float(b) for b in np.array(SCENARIOS["U-ON"].disturbance_bound) * _R),
+    description="U-ON on the REMUS 100 (Fossen 2021): fins and propeller through their models and lags, passive "
+                "roll, 1.5 m/s held with delta scaled to the same look-ahead time, law at 50 Hz, RK4 plant at 5 ms, "
+                "the U-ON disturbances from 100 s scaled by the inertia ratio (the same accelerations as on the "
+                "dissertation's vehicle)",
+    provenance={"vehicle, actuator models, cruise speed, passive roll, 50 Hz, start at cruise speed": "beyond the "
+                "dissertation"}), 50.0, 0.005))
 _add(replace(SCENARIOS["U-ON"], name="U-ON-CURRENT", current_ned=(0.0, 0.2, 0.0),
              description="U-ON with a constant 0.2 m/s ocean current towards east (crosswise to the initial track)",
              provenance={"current": "beyond the dissertation"}))
