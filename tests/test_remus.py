@@ -3,14 +3,13 @@
 Identities of the passive-roll variant (control/backstepping.py) are checked on the
 dissertation's torpedo, whose lumped model (3.49) is exact, by the same central
 differences as tests/test_control.py; the REMUS 100 runs are closed-loop: the U-ON
-scenario through the actuator models and a mission flown by the service over UDP.
+scenario through the actuator models (missions over UDP: tests/test_zenoh_service.py).
 """
 
 import math
 
 import numpy as np
 import pytest
-from service_helpers import ServiceProcess
 from test_control import LUMPED, PARAMS, _states
 
 from auvmission.control import BacksteppingController, SpiralPath, UnderactuatedGains
@@ -136,18 +135,5 @@ def test_u_on_remus_follows_the_path_without_a_fault():
     assert np.abs(s["eta"][:, 3]).max() < math.radians(20)  # roll left to itself stays small
 
 
-def test_sitl_flies_a_mission_on_remus100_over_udp(tmp_path):
-    """`sitl --set vehicle.preset=remus100`: a survey line with a depth step and a turn, uploaded by
-    a pymavlink ground station, flown to completion through the actuator models."""
-    from mission_patterns import fly, mission_items
-
-    pts = np.array([(40.0, 0.0, 3.0), (140.0, 0.0, 6.0), (220.0, 60.0, 6.0)])
-    s = ServiceProcess(tmp_path, "--set", "vehicle.preset=remus100", "--set", "sitl.start=[0.0,0.0,1.0,0.0]",
-                       speedup=0)
-    try:
-        f = fly(s.gcs(), mission_items(pts, True), pts, (0.0, 0.0, 1.0, 0.0), 1.5, timeout=240.0, name="remus")
-    finally:
-        s.stop()
-    assert not f.faults, (f.faults, s.output()[-3000:])
-    assert f.complete and f.in_order, (f.reached, f.texts[-5:])
-    assert f.worst_reach <= 2.0 + 0.6 * 0.52 / 0.22, f.reach_distance  # test_mission_patterns' TOL at this delta
+# The service flying remus100 over UDP (in-process SITL and the simulator process over Zenoh, the
+# same reached times): tests/test_zenoh_service.py::test_lockstep_over_zenoh_flies_like_the_in_process_sitl.

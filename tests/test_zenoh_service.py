@@ -67,11 +67,14 @@ def fly(svc, items=None):
             return [tuple(r) for r in reached], pos
 
 
-def test_lockstep_over_zenoh_flies_like_the_in_process_sitl(tmp_path):
+@pytest.mark.parametrize("preset", ["torpedo-2.3m", "remus100"])
+def test_lockstep_over_zenoh_flies_like_the_in_process_sitl(tmp_path, preset):
+    """remus100: the simulator process steps the fin and propeller commands through the actuator
+    models, as the in-process SITL does."""
     port = free_tcp_port()
     cfg = tmp_path / "vehicle.toml"
-    cfg.write_text(f'[sitl]\nstart = [0.0, 0.0, 1.0, 0.0]\n[zenoh]\nsim_listen = "tcp/127.0.0.1:{port}"\n'
-                   f'connect = "tcp/127.0.0.1:{port}"\n')
+    cfg.write_text(f'[vehicle]\npreset = "{preset}"\n[sitl]\nstart = [0.0, 0.0, 1.0, 0.0]\n'
+                   f'[zenoh]\nsim_listen = "tcp/127.0.0.1:{port}"\nconnect = "tcp/127.0.0.1:{port}"\n')
     ref = ServiceProcess(tmp_path, "--config", str(cfg), speedup=0)
     try:
         expected, end = fly(ref)

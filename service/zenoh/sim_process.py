@@ -12,8 +12,9 @@ publishes ``sim/clock`` (step k, time, dt) and waits; the client answers with th
 (other steps are counted in ``rejected``), publishes the nav_state of step k+1 (when the
 navigation model delivers one) and then the clock of step k+1. While it waits it repeats its
 last nav_state and clock every 50 ms (a late or restarted client finds it; a lost sample is
-recovered). The plant is integrated exactly as ``service.sitl.SitlBackend.advance`` does
-(``ceil(dt / plant_step)`` RK steps with the command's tau held), so ``sitl`` as two
+recovered). The plant *is* a ``service.sitl.SitlBackend`` (``ceil(dt / plant_step)`` RK steps
+with the command's tau held, or its per-actuator commands through the actuator models of a
+preset such as remus100; a command for another actuator count is rejected), so ``sitl`` as two
 processes gives the in-process trajectory bit for bit (float64 on the wire, ideal nav).
 
 Real time: the plant advances by ``sim_rt_step`` per wall-clock step with the latest valid
@@ -46,11 +47,11 @@ from ..backend import ActuatorCommand, NavState
 from .actuator_backend import NavStateReceiver, command_payload
 from .config import merged
 from .keys import Keys
-from .payloads import (ACTUATOR_CMD_TYPE, NAV_STATE_TYPE, SIM_CLOCK_TYPE, PayloadError, decode_actuator_cmd,
-                       decode_sim_clock, encode_nav_state, encode_sim_clock, encoding)
+from .payloads import (ACTUATOR_CMD_TYPE, NAV_STATE_TYPE, SIM_CLOCK_TYPE, ActuatorCmdMsg, PayloadError,
+                       decode_actuator_cmd, decode_sim_clock, encode_nav_state, encode_sim_clock, encoding)
 from .session import release
 
-__all__ = ["SimProcess", "ZenohSimBackend", "load_sim_config", "make_simulator", "main"]
+__all__ = ["SimProcess", "ZenohSimBackend", "load_sim_config", "make_plant", "main"]
 
 log = logging.getLogger("auvmission.zenoh.sim")
 REPEAT_S = 0.05
@@ -71,18 +72,14 @@ def load_sim_config(path: str | None = None, overrides=()) -> dict:
     return cfg
 
 
-def make_simulator(preset: str, sitl: dict):
-    """The plant as service.sitl.SitlBackend builds it (start at rest in the water)."""
-    from ...vehicle_sim import Simulator, load_preset
-    from ...vehicle_sim.environment import u_on_disturbance
+def make_plant(preset: str, sitl: dict):
+    """The plant exactly as the in-process SITL builds it (service.sitl.SitlBackend: at rest in the
+    water, actuator models stepped with the per-actuator commands where the preset has them)."""
+    from ...vehicle_sim import load_preset
+    from ..sitl import SitlBackend
 
-    params = load_preset(preset)
-    dist = u_on_disturbance() if sitl["disturbance"] == "u-on" else None
-    x, y, z, psi = sitl["start"]
-    c, s = math.cos(psi), math.sin(psi)
-    cn, ce, cd = (float(v) for v in sitl["current"])
-    nu0 = [c * cn + s * ce, -s * cn + c * ce, cd, 0.0, 0.0, 0.0]
-    return Simulator(params, sitl["integrator"], dist, sitl["current"], eta0=[x, y, z, 0.0, 0.0, psi], nu0=nu0)
+    return SitlBackend(load_preset(preset), sitl["integrator"], float(sitl["plant_step"]), sitl["disturbance"],
+                       sitl["current"], sitl["start"])
 
 
 class SimProcess:
@@ -94,8 +91,8 @@ class SimProcess:
         self.keys = Keys(z["prefix"])
         self.lockstep = lockstep
         s = cfg["sitl"]
-        self.sim = make_simulator(cfg["vehicle"]["preset"], s)
-        self.plant_step = float(s["plant_step"])
+        self.plant = make_plant(cfg["vehicle"]["preset"], s)
+        self.sim = self.plant.sim
         nv = cfg["navigation"]  # the same [navigation] section the in-process SITL reads
         self.nav = NavModel(nav or nv["profile"], nv["seed"] if nav_seed is None else nav_seed)
         self.step = 0
@@ -114,6 +111,9 @@ class SimProcess:
         try:
             m = decode_actuator_cmd(sample.payload.to_bytes())
         except PayloadError:
+            self.rejected += 1
+            return
+        if self.plant.models and len(m.command) != len(self.plant.command):  # not this vehicle's actuators
             self.rejected += 1
             return
         now = time.monotonic()
@@ -137,10 +137,15 @@ class SimProcess:
         self._mission_alive = sample.kind == zenoh.SampleKind.PUT
 
     # -- plant ------------------------------------------------------------------------------
-    def _advance(self, tau, dt: float) -> None:
-        n = max(1, math.ceil(dt / self.plant_step - 1e-9))
-        for _ in range(n):
-            self.sim.step(tau, dt / n)
+    def _advance(self, m: ActuatorCmdMsg | None, dt: float) -> None:
+        """Hold the command (None: every actuator at zero) for dt, as the in-process SITL does."""
+        n = len(self.plant.command) if self.plant.models else 0
+        if m is None:
+            cmd = ActuatorCommand(np.zeros(6), np.zeros(n), np.zeros(n))
+        else:
+            cmd = ActuatorCommand(np.asarray(m.tau, float), np.asarray(m.command, float), np.asarray(m.normalised, float))
+        self.plant.apply(cmd)
+        self.plant.advance(dt)
         self.step += 1
 
     def _sample(self) -> bytes | None:
@@ -209,7 +214,7 @@ class SimProcess:
                 continue
             with self._cond:
                 self._want = self.step + 1  # resends of this step are ignored from now on
-            self._advance(m.tau, m.dt)
+            self._advance(m, m.dt)
             nav = self._sample()
             if nav is not None:
                 pub_nav.put(nav)
@@ -221,7 +226,6 @@ class SimProcess:
     def _run_realtime(self, pub_nav, pub_clk, max_steps, max_time) -> int:
         dt = float(self.z["sim_rt_step"])
         wd = float(self.z["sim_watchdog"])
-        zero = (0.0,) * 6
         tripped = True
         t0 = time.monotonic()
         k = 0
@@ -229,15 +233,15 @@ class SimProcess:
             now = time.monotonic()
             last = self._latest
             if last is None or now - last[1] > wd or not self._mission_alive:
-                tau = zero
+                cmd = None
                 if not tripped:
                     self.watchdog_trips += 1
                     log.warning("vehicle-sim: watchdog: no command for %.2f s, thrust zeroed", now - last[1]
                                 if last else math.inf)
                 tripped = True
             else:
-                tau, tripped = last[0].tau, False
-            self._advance(tau, dt)
+                cmd, tripped = last[0], False
+            self._advance(cmd, dt)
             nav = self._sample()
             if nav is not None:
                 pub_nav.put(nav)
