@@ -121,8 +121,10 @@ def _target(leg: Leg, key: int) -> Target:
 class Executor:
     def __init__(self, lumped: dict, gains: UnderactuatedGains, disturbance_bound=(1.0,) * 6, window: int = 7,
                  kind: str = "bspline", limits: MissionLimits | None = None, speed: float | None = None,
-                 tau_limits=None, offsets: EstimatorConfig | None = None, roll: str = "actuated"):
+                 tau_limits=None, offsets: EstimatorConfig | None = None, roll: str = "actuated", tau_rate=None):
         self.lumped, self.base_gains, self.bound = lumped, gains, disturbance_bound
+        self.tau_rate = None if tau_rate is None else np.asarray(tau_rate, float)  # |dtau/dt| per DOF (vehicle.py)
+        self._tau_prev = np.zeros(6)
         self.roll = roll  # "passive" for a vehicle without a roll actuator (control/backstepping.py)
         self.tau_limits = tau_limits  # (lo, hi) per DOF: saturation inside the law, no wind-up (control)
         self.offsets = offsets  # with a navigation filter: the reference absorbs position-fix jumps
@@ -160,6 +162,7 @@ class Executor:
     # -- start / stop ---------------------------------------------------------
     def start(self, items, home, t: float, eta, first_seq: int = 0) -> None:
         eta = np.asarray(eta, float)
+        self._tau_prev = np.zeros(6)  # the actuators are idle when a mission starts (HOLD / disarmed)
         try:
             fp = self.plan(items, home, first_seq, tuple(eta[:3]))
         except MissionError as e:
@@ -310,7 +313,17 @@ class Executor:
         return s
 
     def step(self, t: float, eta, nu, h: float):
-        """One control period: tau and the events it produced."""
+        """One control period: tau and the events it produced. With actuator rate limits the law's
+        limits are narrowed to the last tau +- rate h (clipped like saturation: no wind-up)."""
+        if self.tau_rate is not None:
+            lo, hi = self.tau_limits if self.tau_limits is not None else (np.full(6, -np.inf), np.full(6, np.inf))
+            r = self.tau_rate * h
+            self.ctrl.tau_limits = (np.maximum(lo, self._tau_prev - r), np.minimum(hi, self._tau_prev + r))
+        tau, events = self._step(t, eta, nu, h)
+        self._tau_prev = np.asarray(tau, float)
+        return tau, events
+
+    def _step(self, t: float, eta, nu, h: float):
         events = []
         tau, self.state, d = self.ctrl.step(t - self.t0, eta, nu, self.state, self.ref, h)
         self.last = d

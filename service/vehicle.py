@@ -27,6 +27,11 @@ actuator limits, so another preset gets its own figures:
   preset's ``cruise_speed`` (the dissertation's 0.6344 m/s when it has none), and
   delta = 0.22 m x speed / 0.6344 m/s: the dissertation's look-ahead *time* (0.35 s)
   kept at any speed. The torpedo's defaults are the dissertation's exactly.
+* **tau rate limits** (``tau_rate_limits``): per DOF, the sum of what each actuator's
+  rate limit allows (a column's N/s or N m/s; a fin's rad/s times its moment per rad at
+  the cruise speed); None when no actuator has one. The executor narrows the law's
+  limits each tick to the last tau +- rate x h, so the law never asks for a jump the
+  actuators cannot make and its adaptation freezes while it is clipped.
 * **Roll**: a preset whose underactuated set cannot make a roll moment (REMUS 100:
   fins and a propeller) runs the law with passive roll (control/backstepping.py).
 * **tau limits** the law saturates at: per DOF, the sum of what each actuator gives
@@ -40,7 +45,7 @@ import math
 
 import numpy as np
 
-__all__ = ["max_speed", "turn_radius", "tau_limits", "cruise", "roll_mode", "BETA_MAX_DEG", "THRUST_RESERVE",
+__all__ = ["max_speed", "turn_radius", "tau_limits", "tau_rate_limits", "cruise", "roll_mode", "BETA_MAX_DEG", "THRUST_RESERVE",
            "DISSERTATION_SPEED", "DISSERTATION_DELTA"]
 
 BETA_MAX_DEG = 12.0
@@ -136,3 +141,25 @@ def tau_limits(params, actuator_set: str = "underactuated", speed: float | None 
         lo[nz[0]] += a.min
         hi[nz[0]] += a.max
     return lo, hi
+
+
+def tau_rate_limits(params, actuator_set: str = "underactuated", speed: float | None = None):
+    """Per-DOF |d tau / dt| the actuators' rate limits allow (inf where unlimited), or None if none is limited."""
+    from ..vehicle_sim import Allocation
+
+    acts = params.actuators.get(actuator_set, ())
+    rates = np.array([float(getattr(a, "rate_limit", np.inf)) for a in acts])
+    if not np.isfinite(rates).any():
+        return None
+    if all(getattr(a, "kind", "column") == "column" for a in acts):
+        B = np.array([a.column for a in acts], float).T
+    else:
+        B = Allocation.from_params(params, actuator_set).effort_matrix(speed or params.cruise_speed or params.nominal_speed)
+        for k, a in enumerate(acts):  # propeller / thruster effort is thrust: per rpm (setpoint) near full thrust
+            if a.kind == "propeller":
+                B[:, k] *= 2.0 * a.thrust_torque(params.rho, 0.0, a.max)[0] / a.max
+            elif a.kind == "thruster":
+                B[:, k] *= (a.thrust(a.max) - a.thrust(a.min)) / (a.max - a.min)
+    with np.errstate(invalid="ignore"):
+        per = np.where(B != 0, np.abs(B) * rates, 0.0)  # inf * 0 is no contribution
+    return per.sum(axis=1)

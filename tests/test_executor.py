@@ -122,3 +122,41 @@ def test_random_missions_never_crash_and_never_hold_unreported(legs, acceptance)
     assert ex.running or any(isinstance(e, (Completed, Fault)) for e in events)
     reached = [e.seq for e in events if isinstance(e, ItemReached)]
     assert reached == sorted(reached) and len(set(reached)) == len(reached)
+
+
+def test_actuator_rate_limits_bound_every_tau_increment_without_wind_up(tmp_path):
+    """A torpedo whose stern planes and rudder slew at 20 N m/s (column rate_limit): every tick's
+    tau_q, tau_r move by at most 20 h, the clipped ticks freeze the adaptation (saturated), and
+    the mission is still flown."""
+    from auvmission.service.vehicle import tau_limits, tau_rate_limits
+    from auvmission.vehicle_sim.params import _PRESETS
+
+    text = (_PRESETS / "torpedo-2.3m.toml").read_text()
+    for nm in ("elevator", "rudder"):
+        text = text.replace(f'name = "{nm}"\n', f'name = "{nm}"\nrate_limit = 20.0\n', 1)
+    path = tmp_path / "slow-fins.toml"
+    path.write_text(text)
+    params = load_preset(path)
+    rate = tau_rate_limits(params)
+    assert rate is not None and rate[4] == rate[5] == 20.0 and np.isinf(rate[0])
+    cfg = load_config(None)
+    be = SitlBackend(params, start=(0.0, 0.0, 1.0, 0.0))
+    gains, _ = build_gains(cfg, params)
+    ex = Executor(params.lumped(), gains, cfg["control"]["disturbance_bound"], 7, "bspline",
+                  MissionLimits(turn_radius=13.0), 0.6344, tau_limits(params), tau_rate=rate)
+    ex.start(mission_items([(20.0, 0.0, 2.0), (40.0, 15.0, 3.0)]), HOME, 0.0, be.truth()[0])
+    taus = []
+    t, events = 0.0, []
+    while ex.running and t < 400.0:
+        eta, nu = be.truth()
+        tau, ev = ex.step(t, eta, nu, H)
+        events += ev
+        taus.append(tau)
+        be.apply(ActuatorCommand(tau, tau, tau))
+        be.advance(H)
+        t += H
+    d = np.abs(np.diff(np.array(taus), axis=0))
+    assert d[:, 4].max() <= 20.0 * H * (1 + 1e-9) and d[:, 5].max() <= 20.0 * H * (1 + 1e-9)
+    assert ex.saturated_ticks > 0
+    assert not [e for e in events if type(e).__name__ == "Fault"], events
+    assert not ex.running and [type(e).__name__ for e in events].count("ItemReached") == 2, (t, events)
