@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import common as mav
 from ..control.backstepping import rate_damping
 from ..control.gains import GainError, gains_for_rate
 from ..vehicle_sim import Allocation
+from ..vehicle_sim.actuators import LagInverse
 from . import logs
 from .backend import ActuatorCommand
 from .commander import AUTO, HOLD, MODE_NAMES, Broadcast, Commander, PersistHome
@@ -41,7 +42,7 @@ from .protocol import MissionChanged, MissionProtocol, Send, SetCurrent, Status,
 from .mission.store import MissionStore, StoreError
 from .telemetry import Snapshot, Telemetry, global_position
 from .navigation import Navigation
-from .vehicle import cruise, max_speed, roll_mode, tau_limits, tau_rate_limits, turn_radius
+from .vehicle import cruise, max_speed, roll_mode, steer_speed, tau_limits, tau_rate_limits, turn_radius
 
 __all__ = ["Service", "build_gains", "GainError", "statustext_chunks", "MODE_NAMES"]
 
@@ -101,6 +102,7 @@ class Service:
         logs.event("mission_limits", turn_radius_m=round(r_min, 2), max_climb_deg=ms["max_climb_deg"],
                    spacing_m=ms["spacing"], max_speed=round(self.max_speed, 2))
         self.alloc = Allocation.from_params(params)
+        self.lag = LagInverse(self.alloc.set) if self.alloc.model else None  # actuator-lag feed-forward
         self.period = 1.0 / c["rate_hz"]
         items, home, problem = self.store.load()
         if problem:
@@ -116,7 +118,7 @@ class Service:
             limits = None  # general columns: the allocation bounds tau (and reports saturation)
         self.executor = Executor(lumped, self.gains, c["disturbance_bound"], c["window"], c["planner"], self.limits,
                                  speed, limits, None if kind == "exact" else self.nav.config, roll_mode(params),
-                                 tau_rate_limits(params, speed=speed))
+                                 tau_rate_limits(params, speed=speed), steer_speed(params, speed))
         self.executor.items, self.executor.home = items, home
         self.protocol = MissionProtocol(self.sysid, self.compid, items, m["max_items"], m["local_int_scale"],
                                         clear_guard=lambda: self.commander.clear_guard(), deferred_commit=True,
@@ -372,12 +374,15 @@ class Service:
             tau = rate_damping(nu, self.executor.base_gains.fallback_rate_gain)
         self.step_count += 1
         try:
-            self.last_alloc = self.alloc.allocate(tau, nu)  # fins: lift at the vehicle's speed
-            self.tau = self.last_alloc.tau
+            a = self.last_alloc = self.alloc.allocate(tau, nu)  # fins: lift at the vehicle's speed
+            self.tau = a.tau
             self.nav.command(self.t, self.tau)  # what the actuators deliver, saturation included
-            self.backend.apply(ActuatorCommand(self.last_alloc.tau, self.last_alloc.command,
-                                               self.last_alloc.normalised, self.last_alloc.saturated,
-                                               self.step_count, self.t, cmd.mode))
+            command, normalised = a.command, a.normalised
+            if self.lag is not None:
+                command = self.lag(a.command, h)
+                normalised = self.alloc.normalise(command)
+            self.backend.apply(ActuatorCommand(a.tau, command, normalised, a.saturated, self.step_count, self.t,
+                                               cmd.mode))
         except Exception as e:
             self._safe_state(f"allocation/backend: {e}")
 

@@ -20,14 +20,29 @@ from ..vehicle_sim import Simulator
 from ..vehicle_sim.environment import u_on_disturbance
 from .backend import ActuatorCommand, NavState
 
-__all__ = ["SitlBackend"]
+__all__ = ["SitlBackend", "u_on_for", "inertia_ratio"]
+
+
+def inertia_ratio(params) -> np.ndarray:
+    """Per DOF, this vehicle's lumped inertia m_i over the dissertation's torpedo's."""
+    from ..vehicle_sim import load_preset
+
+    ref, own = load_preset("torpedo-2.3m").lumped(), params.lumped()
+    return np.array([own[f"m{i}"] / ref[f"m{i}"] for i in range(1, 7)])
+
+
+def u_on_for(params):
+    """The U-ON disturbances (section 7.1.2) carried to this vehicle with the same accelerations
+    (scaled by ``inertia_ratio``; identity for torpedo-2.3m; for remus100 the 1 N m yaw term becomes
+    0.056 N m, against fins that make 1.6)."""
+    return u_on_disturbance().scaled(inertia_ratio(params))
 
 
 class SitlBackend:
     def __init__(self, params, integrator: str = "rk4", plant_step: float = 0.005, disturbance: str = "none",
                  current=(0.0, 0.0, 0.0), start=(0.0, 0.0, 0.5, 0.0), nav=None):
         self.params = params
-        dist = u_on_disturbance() if disturbance == "u-on" else None
+        dist = u_on_for(params) if disturbance == "u-on" else None
         x, y, z, psi = start
         c, s = math.cos(psi), math.sin(psi)
         cn, ce, cd = (float(v) for v in current)

@@ -48,7 +48,7 @@ import numpy as np
 
 from .params import Actuator, ParameterError, VehicleParams
 
-__all__ = ["Allocation", "AllocationResult", "ActuatorSet", "Propeller", "Fin", "Thruster", "parse_actuator",
+__all__ = ["Allocation", "AllocationResult", "ActuatorSet", "LagInverse", "Propeller", "Fin", "Thruster", "parse_actuator",
            "UNDERACTUATED_DOFS"]
 
 UNDERACTUATED_DOFS = (0, 3, 4, 5)  # surge force, roll/pitch/yaw moments (3.46)
@@ -351,6 +351,33 @@ def _piecewise(xs, ys):
 
 
 # -- allocation -----------------------------------------------------------------------------
+class LagInverse:
+    """Feed-forward through the actuators' first-order lags: the command that brings each actuator
+    (time constant T, command held over h) to the allocated setpoint within one control period
+    where its limits allow: c = x + (x_set - x) / (1 - exp(-h / T)), clipped to [min, max], with x
+    the lag model's prediction of the actuator state (actuators report none). Actuators without
+    dynamics get the setpoint. Measured on remus100 (propeller T = 1 s): without it the surge
+    loop, whose bandwidth is ~1.5 rad/s, overshoots the held speed by 60 % after a start and
+    slows to where the fins no longer steer."""
+
+    def __init__(self, aset: "ActuatorSet"):
+        self.set = aset
+        self.x = np.zeros(aset.n)
+
+    def reset(self, state=None) -> None:
+        self.x = np.zeros(self.set.n) if state is None else np.asarray(state, float).copy()
+
+    def __call__(self, setpoint, h: float) -> np.ndarray:
+        a = self.set
+        sp = np.asarray(setpoint, float)
+        lagged = a.tc > 0
+        gain = np.where(lagged, -np.expm1(-h / np.where(lagged, a.tc, 1.0)), 1.0)  # 1 - exp(-h/T)
+        c = a.clip(np.where(lagged, self.x + (sp - self.x) / gain, sp))
+        step = np.clip(gain * (c - self.x), -a.rate * h, a.rate * h)
+        self.x = np.where(lagged, self.x + step, c)
+        return c
+
+
 @dataclass(frozen=True)
 class AllocationResult:
     command: np.ndarray  # saturated commands, actuator units
@@ -455,7 +482,7 @@ class Allocation:
         if not self.model:
             u = self._pinv @ tau[list(self.dofs)]
             sat = np.clip(u, self.lo, self.hi)
-            return AllocationResult(sat, self._normalise(sat), (u < self.lo) | (u > self.hi), self.B @ sat)
+            return AllocationResult(sat, self.normalise(sat), (u < self.lo) | (u > self.hi), self.B @ sat)
         nu_r = np.array([self.params.nominal_speed, 0, 0, 0, 0, 0]) if nu is None else np.asarray(nu, float)
         speed = float(np.linalg.norm(nu_r[:3]))
         B = self.effort_matrix(speed) if nu is not None else self.B
@@ -481,9 +508,9 @@ class Allocation:
         raw = self._commands(effort, speed)
         cmd = np.clip(raw, self.lo, self.hi)
         sat = (raw < self.lo - 1e-12 * np.abs(self.lo)) | (raw > self.hi + 1e-12 * np.abs(self.hi))
-        return AllocationResult(cmd, self._normalise(cmd), sat, self.set.forces(nu_r, cmd))
+        return AllocationResult(cmd, self.normalise(cmd), sat, self.set.forces(nu_r, cmd))
 
-    def _normalise(self, sat):
+    def normalise(self, sat):
         with np.errstate(divide="ignore", invalid="ignore"):
             norm = np.where(sat >= 0, sat / self.hi, -sat / self.lo)
         return np.nan_to_num(norm)

@@ -38,6 +38,7 @@ from ...control import BacksteppingController, Diagnostics, PlannedPath, SpiralP
 from ...control.gains import holding
 from ...planner import table_7_1
 from ...planner.feeder import RawSamples, SampleFeeder
+from ..sitl import inertia_ratio, u_on_for
 from ..vehicle import roll_mode, tau_limits
 from ...vehicle_sim import Allocation, SimulationError, Simulator, load_preset
 from ...vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
@@ -440,18 +441,13 @@ _add(Scenario(
     band=(0.1, 0.27),
     provenance={"way-points (x_3 = 17.10 typo fixed), W = 7, gains, speed profile, disturbances from 100 s, ode1": _DISS,
                 "vehicle (surrogate), step 1 ms, chord start velocity, feed schedule, start pose, bounds (2 N heave)": _REC}))
-def _inertia_ratio(a: str, b: str) -> np.ndarray:
-    """m_i of preset a over m_i of preset b (lumped (3.49)): scales forces to the same accelerations."""
-    la, lb = load_preset(a).lumped(), load_preset(b).lumped()
-    return np.array([la[f"m{i}"] / lb[f"m{i}"] for i in range(1, 7)])
-
-
-_R = _inertia_ratio("remus100", "torpedo-2.3m")
+_R = inertia_ratio(load_preset("remus100"))
 _add(at_rate(replace(
     SCENARIOS["U-ON"], name="U-ON-REMUS", preset="remus100", saturate=True, nu0=(1.5, 0.0, 0.0, 0.0, 0.0, 0.0),
     gains=holding(replace(UnderactuatedGains.u_on(), delta=0.22 * 1.5 / 0.6344, taper_distance=2.0 * 1.5 / 0.6344), 1.5),
     t_end=700.0,
-    disturbance=u_on_disturbance().scaled(_R), disturbance_bound=tuple(float(b) for b in np.array(SCENARIOS["U-ON"].disturbance_bound) * _R),
+    disturbance=u_on_for(load_preset("remus100")),
+    disturbance_bound=tuple(float(b) for b in np.array(SCENARIOS["U-ON"].disturbance_bound) * _R),
     description="U-ON on the REMUS 100 (Fossen 2021): fins and propeller through their models and lags, passive "
                 "roll, 1.5 m/s held with delta scaled to the same look-ahead time, law at 50 Hz, RK4 plant at 5 ms, "
                 "the U-ON disturbances from 100 s scaled by the inertia ratio (the same accelerations as on the "
