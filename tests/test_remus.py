@@ -137,3 +137,89 @@ def test_u_on_remus_follows_the_path_without_a_fault():
 
 # The service flying remus100 over UDP (in-process SITL and the simulator process over Zenoh, the
 # same reached times): tests/test_zenoh_service.py::test_lockstep_over_zenoh_flies_like_the_in_process_sitl.
+
+
+def test_lag_feed_forward_brings_each_actuator_to_its_setpoint_in_one_period():
+    """First-order lag held over h: x(h) = c + (x0 - c) exp(-h/T); with c = x0 + (x_set - x0) /
+    (1 - exp(-h/T)) that is x_set exactly, checked against the simulator's own RK4 integration of
+    the lags (fins 0.1 s, propeller 1 s) where the limits allow; beyond them the command is the
+    limit and the state moves toward it."""
+    from auvmission.vehicle_sim import Allocation, Simulator
+    from auvmission.vehicle_sim.actuators import LagInverse
+
+    alloc = Allocation.from_params(REMUS)
+    lag = LagInverse(alloc.set)
+    sim = Simulator(REMUS, "rk4", actuators="underactuated", nu0=[1.5, 0, 0, 0, 0, 0])
+    rng = np.random.default_rng(5)
+    h = 0.02
+    for k in range(40):
+        x0 = sim.actuator_state
+        target = x0 + rng.normal(size=3) * [0.004, 0.004, 5.0]  # reachable within one period
+        if k % 10 == 9:
+            target = alloc.set.hi * 2  # beyond the limits
+        c = lag(target, h)
+        for _ in range(4):
+            sim.step_commands(c, h / 4)
+        x = sim.actuator_state
+        assert np.allclose(lag.x, x, rtol=0, atol=1e-6 * np.maximum(1, np.abs(x)))  # prediction = plant
+        if k % 10 != 9:
+            assert np.allclose(x, target, rtol=0, atol=1e-6 * np.maximum(1, np.abs(target)))
+        else:
+            assert np.all(c == alloc.set.hi) and np.all(np.abs(x - alloc.set.hi) < np.abs(x0 - alloc.set.hi))
+
+
+def test_u_on_disturbances_are_carried_by_the_inertia_ratio():
+    from auvmission.service.sitl import inertia_ratio, u_on_for
+    from auvmission.vehicle_sim.environment import u_on_disturbance
+
+    assert u_on_for(load_preset()) == u_on_disturbance()  # the dissertation's vehicle: unchanged
+    r = inertia_ratio(REMUS)
+    L, T = REMUS.lumped(), load_preset().lumped()
+    for t in (120.0, 333.3):
+        assert np.allclose(np.array(u_on_for(REMUS)(t)) / np.array([L[f"m{i}"] for i in range(1, 7)]),
+                           np.array(u_on_disturbance()(t)) / np.array([T[f"m{i}"] for i in range(1, 7)]))
+    assert 0 < r.min() and r.max() < 1
+
+
+def test_a_fin_steered_mission_starts_with_a_run_up_then_follows_from_the_pose_reached():
+    """Below half the cruise speed the fins have a quarter of their authority: the executor thrusts
+    straight ahead (80 % of the top surge force, rates damped) and plans the path from the pose it
+    reaches, starting the speed ramp of (5.170) at the vehicle's own speed."""
+    from mission_patterns import HOME, mission_items
+
+    from auvmission.service.app import build_gains
+    from auvmission.service.config import load_config
+    from auvmission.service.executor import Executor, MissionLimits
+    from auvmission.service.backend import ActuatorCommand
+    from auvmission.service.sitl import SitlBackend
+    from auvmission.service.vehicle import steer_speed
+    from auvmission.vehicle_sim import Allocation
+    from auvmission.vehicle_sim.actuators import LagInverse
+
+    cfg = load_config(None)
+    gains, _ = build_gains(cfg, REMUS)
+    lo, hi = tau_limits(REMUS, speed=1.5)
+    ex = Executor(REMUS.lumped(), gains, cfg["control"]["disturbance_bound"], 7, "bspline",
+                  MissionLimits(turn_radius=turn_radius(REMUS, 1.5, 0.3)), 1.5, (lo, hi), roll="passive",
+                  steer_speed=steer_speed(REMUS, 1.5))
+    assert ex.steer_speed == 0.75 and steer_speed(load_preset(), 0.6344) == 0.0
+    be = SitlBackend(REMUS, start=(0.0, 0.0, 1.0, 0.0))
+    alloc = Allocation.from_params(REMUS)
+    lag = LagInverse(alloc.set)
+    ex.start(mission_items([(60.0, 0.0, 3.0), (160.0, 0.0, 3.0)]), HOME, 0.0, be.truth()[0])
+    t, h, run_up, events = 0.0, 0.02, [], []
+    while ex.running and t < 150.0:
+        eta, nu = be.truth()
+        was = ex._run_up
+        tau, ev = ex.step(t, eta, nu, h)
+        events += ev
+        if was and ex._run_up:
+            run_up.append((nu[0], tau))
+        a = alloc.allocate(tau, nu)
+        be.apply(ActuatorCommand(a.tau, lag(a.command, h), a.normalised))
+        be.advance(h)
+        t += h
+    assert run_up and all(u < 0.75 for u, _ in run_up)
+    assert all(tau[0] == pytest.approx(0.8 * hi[0]) and tau[3] == 0.0 for _, tau in run_up)
+    assert not [e for e in events if type(e).__name__ in ("Fault", "Reacquired")], events
+    assert [type(e).__name__ for e in events].count("ItemReached") == 2
