@@ -497,18 +497,26 @@ class Allocation:
         if not served:  # e.g. fins only at rest
             cmd = np.zeros(len(self.actuators))
             return AllocationResult(cmd, cmd, np.zeros(len(cmd), bool), self.set.forces(nu_r, cmd))
-        P = np.linalg.pinv(B[list(served)])
-        target = tau[list(served)]
+        rows = list(served)
+        Bs = B[rows]
+        P = np.linalg.inv(Bs) if Bs.shape[0] == Bs.shape[1] else np.linalg.pinv(Bs)  # small: 3 x 3 for a torpedo
+        target = tau[rows]
         effort = P @ target
+        if getattr(self, "_force", None) is None:
+            self._force = self.set.make_force_fn()  # the simulator's generated force function
+        u, v, w = (float(x) for x in nu_r[:3])
+        scale = np.abs(target).max() + 1e-9
         for _ in range(3):  # refine on the model's actual forces (fin drag, side forces, K_T(J))
             raw = self._commands(effort, speed)
             cmd = np.clip(raw, self.lo, self.hi)
-            got = self.set.forces(nu_r, cmd)
-            effort = effort + P @ (target - got[list(served)])
+            res = target - np.array(self._force(u, v, w, *cmd.tolist()))[rows]
+            if np.abs(res).max() <= 1e-9 * scale:
+                break
+            effort = effort + P @ res
         raw = self._commands(effort, speed)
         cmd = np.clip(raw, self.lo, self.hi)
         sat = (raw < self.lo - 1e-12 * np.abs(self.lo)) | (raw > self.hi + 1e-12 * np.abs(self.hi))
-        return AllocationResult(cmd, self.normalise(cmd), sat, self.set.forces(nu_r, cmd))
+        return AllocationResult(cmd, self.normalise(cmd), sat, np.array(self._force(u, v, w, *cmd.tolist())))
 
     def normalise(self, sat):
         with np.errstate(divide="ignore", invalid="ignore"):
