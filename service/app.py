@@ -42,7 +42,7 @@ from .protocol import MissionChanged, MissionProtocol, Send, SetCurrent, Status,
 from .mission.store import MissionStore, StoreError
 from .telemetry import Snapshot, Telemetry, global_position
 from .navigation import Navigation
-from .vehicle import cruise, max_speed, roll_mode, steer_speed, tau_limits, tau_rate_limits, turn_radius
+from .vehicle import cruise, max_speed, roll_mode, tau_limits, tau_rate_limits, turn_radius
 
 __all__ = ["Service", "build_gains", "GainError", "statustext_chunks", "MODE_NAMES"]
 
@@ -118,7 +118,7 @@ class Service:
             limits = None  # general columns: the allocation bounds tau (and reports saturation)
         self.executor = Executor(lumped, self.gains, c["disturbance_bound"], c["window"], c["planner"], self.limits,
                                  speed, limits, None if kind == "exact" else self.nav.config, roll_mode(params),
-                                 tau_rate_limits(params, speed=speed), steer_speed(params, speed))
+                                 tau_rate_limits(params, speed=speed))
         self.executor.items, self.executor.home = items, home
         self.protocol = MissionProtocol(self.sysid, self.compid, items, m["max_items"], m["local_int_scale"],
                                         clear_guard=lambda: self.commander.clear_guard(), deferred_commit=True,

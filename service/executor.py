@@ -121,16 +121,8 @@ def _target(leg: Leg, key: int) -> Target:
 class Executor:
     def __init__(self, lumped: dict, gains: UnderactuatedGains, disturbance_bound=(1.0,) * 6, window: int = 7,
                  kind: str = "bspline", limits: MissionLimits | None = None, speed: float | None = None,
-                 tau_limits=None, offsets: EstimatorConfig | None = None, roll: str = "actuated", tau_rate=None,
-                 steer_speed: float = 0.0):
+                 tau_limits=None, offsets: EstimatorConfig | None = None, roll: str = "actuated", tau_rate=None):
         self.lumped, self.base_gains, self.bound = lumped, gains, disturbance_bound
-        # fins steer with U^2: below steer_speed (m/s, surge) the mission starts with a run-up straight
-        # ahead, and path following begins, planned from the pose reached, once the fins bite
-        self.steer_speed = steer_speed
-        self._run_up = False
-        # where a new plan starts ahead of the vehicle; under way after a run-up the target starts at the
-        # look-ahead delta, or (5.170)'s exp(-u3* d_e) would brake the vehicle until its fins stop biting
-        self.start_ahead = START_AHEAD if steer_speed <= 0 else gains.delta
         self._u = 0.0  # the surge speed at the last step (m/s)
         self.tau_rate = None if tau_rate is None else np.asarray(tau_rate, float)  # |dtau/dt| per DOF (vehicle.py)
         self._tau_prev = np.zeros(6)
@@ -186,7 +178,6 @@ class Executor:
         self.reacquisitions = 0
         self.flown, self.t_start, self._last_pos = 0.0, t, eta[:3].copy()
         self._plan_from(0, t, eta, None)
-        self._run_up = self.steer_speed > 0.0
 
     def _new_plan(self, fp: FlightPlan, t: float) -> None:
         """Per-plan state: legs, notes, pending speed changes, re-acquisition counts."""
@@ -201,7 +192,7 @@ class Executor:
         self.running = False
         eta = np.asarray(eta, float)
         psi = float(eta[5])
-        start = eta[:3] + self.start_ahead * np.array([math.cos(psi), math.sin(psi), 0.0])
+        start = eta[:3] + START_AHEAD * np.array([math.cos(psi), math.sin(psi), 0.0])
         shaper = MissionShaper(self.limits.shape_limits, Pose(tuple(start), psi))
         targets = [_target(self.legs[j], j) for j in range(k, len(self.legs))]
         try:
@@ -335,12 +326,6 @@ class Executor:
     def step(self, t: float, eta, nu, h: float):
         """One control period: tau and the events it produced. With actuator rate limits the law's
         limits are narrowed to the last tau +- rate h (clipped like saturation: no wind-up)."""
-        if self._run_up:
-            self._u = float(nu[0])
-            if nu[0] < self.steer_speed:
-                return self._run_up_tau(nu), []
-            self._run_up = False
-            self._plan_from(self.next_leg, t, eta, self.state)  # from the pose the run-up reached
         if self.tau_rate is not None:
             lo, hi = self.tau_limits if self.tau_limits is not None else (np.full(6, -np.inf), np.full(6, np.inf))
             r = self.tau_rate * h
@@ -349,17 +334,6 @@ class Executor:
         self._tau_prev = np.asarray(tau, float)
         self._u = float(nu[0])
         return tau, events
-
-    def _run_up_tau(self, nu) -> np.ndarray:
-        """Run-up: 80 % of the top surge force straight ahead, pitch and yaw rates damped."""
-        hi = self.tau_limits[1][0] if self.tau_limits is not None else math.inf
-        tau = rate_damping(nu, self.base_gains.fallback_rate_gain)
-        tau[0] = 0.8 * hi if math.isfinite(hi) else 2.0 * self.lumped["d_u"] * self.steer_speed ** 2
-        tau[3] = 0.0 if self.roll == "passive" else tau[3]
-        if self.tau_limits is not None:
-            tau = np.minimum(np.maximum(tau, self.tau_limits[0]), self.tau_limits[1])
-        self._tau_prev = tau
-        return tau
 
     def _step(self, t: float, eta, nu, h: float):
         events = []

@@ -32,11 +32,6 @@ actuator limits, so another preset gets its own figures:
   the cruise speed); None when no actuator has one. The executor narrows the law's
   limits each tick to the last tau +- rate x h, so the law never asks for a jump the
   actuators cannot make and its adaptation freezes while it is clipped.
-* **Run-up** (``steer_speed``): fins steer with U^2, so a vehicle that steers with fins
-  starts a mission with a run-up straight ahead until its surge speed reaches half the
-  cruise speed (a quarter of the fin authority); the path is then planned from the pose
-  reached. Measured on remus100: from rest in a 0.3 m/s cross current every start faults
-  within seconds without it (the current turns the slow vehicle away from its target).
 * **Roll**: a preset whose underactuated set cannot make a roll moment (REMUS 100:
   fins and a propeller) runs the law with passive roll (control/backstepping.py).
 * **tau limits** the law saturates at: per DOF, the sum of what each actuator gives
@@ -50,7 +45,7 @@ import math
 
 import numpy as np
 
-__all__ = ["max_speed", "turn_radius", "tau_limits", "tau_rate_limits", "steer_speed", "cruise", "roll_mode", "BETA_MAX_DEG", "THRUST_RESERVE",
+__all__ = ["max_speed", "turn_radius", "tau_limits", "tau_rate_limits", "cruise", "roll_mode", "BETA_MAX_DEG", "THRUST_RESERVE",
            "DISSERTATION_SPEED", "DISSERTATION_DELTA"]
 
 BETA_MAX_DEG = 12.0
@@ -169,8 +164,3 @@ def tau_rate_limits(params, actuator_set: str = "underactuated", speed: float | 
         per = np.where(B != 0, np.abs(B) * rates, 0.0)  # inf * 0 is no contribution
     return per.sum(axis=1)
 
-
-def steer_speed(params, speed: float, actuator_set: str = "underactuated") -> float:
-    """Half the cruise speed for a vehicle that steers with fins, else 0 (see "Run-up")."""
-    fins = any(getattr(a, "kind", "column") == "fin" for a in params.actuators.get(actuator_set, ()))
-    return 0.5 * speed if fins else 0.0

@@ -181,10 +181,11 @@ def test_u_on_disturbances_are_carried_by_the_inertia_ratio():
     assert 0 < r.min() and r.max() < 1
 
 
-def test_a_fin_steered_mission_starts_with_a_run_up_then_follows_from_the_pose_reached():
-    """Below half the cruise speed the fins have a quarter of their authority: the executor thrusts
-    straight ahead (80 % of the top surge force, rates damped) and plans the path from the pose it
-    reaches, starting the speed ramp of (5.170) at the vehicle's own speed."""
+def test_remus_flies_a_survey_from_rest_through_its_actuators():
+    """The executor on remus100 as the service runs it (passive roll, limits at the cruise speed,
+    allocation at the vehicle's speed, lag feed-forward): a survey line with a depth step and a
+    corner from rest, every way-point reached, no fault; a re-plan under way starts the speed ramp of (5.170)
+    at the vehicle's own speed."""
     from mission_patterns import HOME, mission_items
 
     from auvmission.service.app import build_gains
@@ -192,34 +193,31 @@ def test_a_fin_steered_mission_starts_with_a_run_up_then_follows_from_the_pose_r
     from auvmission.service.executor import Executor, MissionLimits
     from auvmission.service.backend import ActuatorCommand
     from auvmission.service.sitl import SitlBackend
-    from auvmission.service.vehicle import steer_speed
     from auvmission.vehicle_sim import Allocation
     from auvmission.vehicle_sim.actuators import LagInverse
 
     cfg = load_config(None)
     gains, _ = build_gains(cfg, REMUS)
-    lo, hi = tau_limits(REMUS, speed=1.5)
     ex = Executor(REMUS.lumped(), gains, cfg["control"]["disturbance_bound"], 7, "bspline",
-                  MissionLimits(turn_radius=turn_radius(REMUS, 1.5, 0.3)), 1.5, (lo, hi), roll="passive",
-                  steer_speed=steer_speed(REMUS, 1.5))
-    assert ex.steer_speed == 0.75 and steer_speed(load_preset(), 0.6344) == 0.0
+                  MissionLimits(turn_radius=turn_radius(REMUS, 1.5, 0.3)), 1.5, tau_limits(REMUS, speed=1.5),
+                  roll="passive")
     be = SitlBackend(REMUS, start=(0.0, 0.0, 1.0, 0.0))
     alloc = Allocation.from_params(REMUS)
     lag = LagInverse(alloc.set)
-    ex.start(mission_items([(60.0, 0.0, 3.0), (160.0, 0.0, 3.0)]), HOME, 0.0, be.truth()[0])
-    t, h, run_up, events = 0.0, 0.02, [], []
-    while ex.running and t < 150.0:
+    pts = [(10.0, 0.0, 3.0), (90.0, 0.0, 5.0), (90.0, 80.0, 5.0)]  # a depth step and a 90 deg corner
+    ex.start(mission_items(pts), HOME, 0.0, be.truth()[0])
+    t, h, events = 0.0, 0.02, []
+    while ex.running and t < 600.0:
         eta, nu = be.truth()
-        was = ex._run_up
         tau, ev = ex.step(t, eta, nu, h)
         events += ev
-        if was and ex._run_up:
-            run_up.append((nu[0], tau))
         a = alloc.allocate(tau, nu)
         be.apply(ActuatorCommand(a.tau, lag(a.command, h), a.normalised))
         be.advance(h)
         t += h
-    assert run_up and all(u < 0.75 for u, _ in run_up)
-    assert all(tau[0] == pytest.approx(0.8 * hi[0]) and tau[3] == 0.0 for _, tau in run_up)
-    assert not [e for e in events if type(e).__name__ in ("Fault", "Reacquired")], events
-    assert [type(e).__name__ for e in events].count("ItemReached") == 2
+    assert not [e for e in events if type(e).__name__ == "Fault"], events
+    assert [e.seq for e in events if type(e).__name__ == "ItemReached"] == list(range(len(pts))), (t, events[-3:])
+    ex._u = 1.5  # under way at the held speed: the ramp is over, the target starts at full speed
+    assert math.exp(-gains.speed.u2 * ex._ramp_time()) < 1e-12
+    ex._u = 0.0
+    assert ex._ramp_time() == 0.0
