@@ -67,3 +67,16 @@ def test_integer_config_keys_take_integral_floats():
     assert load_config(None, ["control.window=7.0"])["control"]["window"] == 7
     with pytest.raises(ConfigError, match="control.window must be an integer"):
         load_config(None, ["control.window=7.5"])
+
+
+def test_sitl_demo_ends_with_the_vehicles_reason_when_it_holds(tmp_path):
+    """`sitl --demo` stops (exit 1, the vehicle's STATUSTEXT in the log) when the vehicle pauses
+    the mission, instead of waiting for a completion that never comes. The case is remus100 in
+    a 0.3 m/s cross current, which faults within the first items today (README, "Not yet")."""
+    out = subprocess.run([sys.executable, "-m", "auvmission.service.cli", "sitl", "--demo", "--speedup", "0",
+                          "--set", "vehicle.preset=remus100", "--set", "sitl.current=[0.0,0.3,0.0]",
+                          "--set", f"store.path=\"{tmp_path / 'store.json'}\"",
+                          "--set", "mavlink.listen=\"127.0.0.1:0\""],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert "stopped the mission and holds (controller fault" in out.stderr + out.stdout

@@ -3,7 +3,8 @@
 A thread with a pymavlink client uploads Table 7.1 (76 way-points, global
 relative-altitude frame around home), arms, starts the mission and reports
 progress - way-point k of N, d_e, simulated time - until MISSION_CURRENT says
-the mission is complete; then it stops the service.
+the mission is complete (exit 0) or paused by the vehicle (a fault or failsafe: it
+holds; exit 1 with the vehicle's reason); then it stops the service.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ class DemoClient(threading.Thread):
             logs.event("demo_uploaded", items=len(items))
             if gs.arm() != mav.MAV_RESULT_ACCEPTED or gs.mission_start() != mav.MAV_RESULT_ACCEPTED:
                 raise RuntimeError("vehicle refused to arm or start")
-            n, de, t, pending = len(items), None, 0.0, None
+            n, de, t, pending, said = len(items), None, 0.0, None, ""
             while True:
                 m = gs.recv(["MISSION_ITEM_REACHED", "NAMED_VALUE_FLOAT", "MISSION_CURRENT", "STATUSTEXT",
                              "GLOBAL_POSITION_INT"], 30.0)
@@ -66,9 +67,12 @@ class DemoClient(threading.Thread):
                     pending, de = None, None
                 elif kind == "STATUSTEXT" and m.severity <= mav.MAV_SEVERITY_WARNING:
                     logs.event("demo_vehicle_says", text=m.text)
+                    said = m.text
                 elif kind == "MISSION_CURRENT" and m.mission_state == mav.MISSION_STATE_COMPLETE:
                     logs.event("demo_complete", items=n, t_s=round(t, 1))
                     self.ok = True
                     return
+                elif kind == "MISSION_CURRENT" and m.mission_state == mav.MISSION_STATE_PAUSED:
+                    raise RuntimeError(f"the vehicle stopped the mission and holds ({said or 'no reason given'})")
         finally:
             gs.close()
