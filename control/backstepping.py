@@ -24,7 +24,8 @@ diagnostics. Guards: a state on a singular set (d_e -> 0, a_e -> 0, a_1 <= 0,
 |theta| -> 90 deg) or a non-finite result gives a safe fallback (no thrust,
 rate damping only, sigma frozen) and names the reason; near the end of a final
 path u0 is tapered with the remaining distance so sigma_dot stays bounded
-while |p_d'| -> 0 (spec 8.2).
+while |p_d'| -> 0 (spec 8.2); a vehicle that catches the target stopping there (it
+cannot brake as fast as the taper) is ``arrived``, sigma set to the end, not a fault.
 
 Bounded commands (optional, ``tau_limits=(lo, hi)`` per DOF, e.g. the preset's actuator
 limits): tau is clipped into [lo, hi] inside the step, and the adaptation is frozen in
@@ -204,7 +205,9 @@ class BacksteppingController:
 
     lumped: the 19 parameters of (3.49) used as the *nominal* values for the
     projection bounds (and, perturbed, for the initial estimates);
-    disturbance_bound: per-DOF |tau_d| bounds of the disturbance model.
+    disturbance_bound: per-DOF |tau_d| bounds of the disturbance model;
+    tau_limits: (lo, hi) per DOF, saturation inside the step (module docstring);
+    roll: "actuated" (the dissertation) or "passive" (no roll actuator, module docstring).
     """
 
     def __init__(self, gains: UnderactuatedGains, lumped: dict, disturbance_bound=(1.0,) * 6, tau_limits=None,
@@ -293,7 +296,7 @@ class BacksteppingController:
                 # (a vehicle that cannot brake as fast as the taper): arrived, not a fault
                 diag.arrived = diag.at_end = True
                 diag.sigma_dot = 0.0
-                return rate_damping(nu, g.fallback_rate_gain), state, diag
+                return rate_damping(nu, g.fallback_rate_gain), AdaptiveState(hi, state.theta1, state.scalars), diag
             return self._fallback(nu, state, diag, f"a_1/d_e = {a1 / de:.3f}: virtual target not ahead")
         n2 = tx * tx + ty * ty + tz * tz
         n = math.sqrt(n2)

@@ -269,7 +269,7 @@ class StateEstimator:
         self.position_correction = (0.0, 0.0, 0.0)  # sum of the filtered corrections applied to the position
         self._jump = None  # position jump not yet handed to the caller
         self.jumps = 0
-        self._t_fix = None  # stamp of the last position fix (of the first sample before any)
+        self._t_fix = -math.inf  # stamp of the last position fix: a stream needs two fixes fix_stream_s apart
         self.streaming = False  # position fixes arrive as a stream: fused into the dead reckoning
 
     @classmethod
@@ -322,7 +322,6 @@ class StateEstimator:
         if not self.ready:
             self._xa = self._xc = z
             self._ta = self._tc = tm
-            self._t_fix = tm
             self.ready = True
             return
         if tm <= self._ta:

@@ -74,6 +74,8 @@ def check(gains: UnderactuatedGains, lumped: dict, rate_hz: float, disturbance_b
           roll: str = "actuated") -> RateReport:
     if not rate_hz > 0:
         raise ValueError(f"control rate must be > 0 Hz, got {rate_hz}")
+    if roll not in ("actuated", "passive"):
+        raise ValueError(f"roll must be 'actuated' or 'passive', got {roll!r}")
     h = 1.0 / rate_hz
     ctrl = BacksteppingController(gains, lumped, disturbance_bound)
     L = lumped

@@ -376,11 +376,12 @@ class Service:
         try:
             a = self.last_alloc = self.alloc.allocate(tau, nu)  # fins: lift at the vehicle's speed
             self.tau = a.tau
-            self.nav.command(self.t, self.tau)  # what the actuators deliver, saturation included
             command, normalised = a.command, a.normalised
-            if self.lag is not None:
-                command = self.lag(a.command, h)
+            if self.lag is not None:  # feed-forward through the actuator lags only while the law flies
+                command = self.lag(a.command, h, feed_forward=cmd.flying and cmd.armed)
                 normalised = self.alloc.normalise(command)
+                self.tau = self.alloc.forces(self.lag.x, nu)  # what the lagged actuators deliver
+            self.nav.command(self.t, self.tau)  # what the actuators deliver, saturation included
             self.backend.apply(ActuatorCommand(a.tau, command, normalised, a.saturated, self.step_count, self.t,
                                                cmd.mode))
         except Exception as e:
@@ -428,6 +429,8 @@ class Service:
             cmd.mission_state = mav.MISSION_STATE_PAUSED
         try:
             z = self.alloc.allocate(np.zeros(6))  # every actuator, at zero
+            if self.lag is not None:
+                self.lag(z.command, self.period, feed_forward=False)
             self.backend.apply(ActuatorCommand(z.tau, z.command, z.normalised, z.saturated, self.step_count, self.t,
                                                cmd.mode))
         except Exception:

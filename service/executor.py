@@ -11,7 +11,9 @@ virtual target d_e = 2 m ahead, gamma = 0).
 Speed: the configured speed and DO_CHANGE_SPEED are the surge speed the vehicle
 *holds*. The speed profile (5.170) scales u0* by exp(-u3* d_e) and the law holds
 d_e at delta, so u0* = speed exp(u3* delta); the start transient (1 - u1* exp(-u2* t))
-is kept.
+is kept, entered at the vehicle's own speed when a plan is made under way (a
+re-acquisition: ``_ramp_time``). Actuator rate limits (``tau_rate``) narrow the law's
+tau limits each tick to the last tau +- rate h.
 
 Growing mission: an upload whose first items equal the running mission (all
 fields but ``current``) *extends* it: the new legs are pushed into the shaper
@@ -40,7 +42,7 @@ from dataclasses import astuple, dataclass, replace
 import numpy as np
 
 from ..control import BacksteppingController, PlannedPath, UnderactuatedGains
-from ..control.backstepping import AdaptiveState, rate_damping
+from ..control.backstepping import AdaptiveState
 from ..control.estimator import EstimatorConfig, OffsetReference, shift_sigma
 from ..control.gains import holding
 from ..planner.feeder import SampleFeeder
@@ -164,6 +166,7 @@ class Executor:
     def start(self, items, home, t: float, eta, first_seq: int = 0) -> None:
         eta = np.asarray(eta, float)
         self._tau_prev = np.zeros(6)  # the actuators are idle when a mission starts (HOLD / disarmed)
+        self._u = 0.0  # and the vehicle is taken as at rest: the speed ramp starts from its floor
         try:
             fp = self.plan(items, home, first_seq, tuple(eta[:3]))
         except MissionError as e:
@@ -215,7 +218,7 @@ class Executor:
     def _ramp_time(self) -> float:
         """Where on the start ramp (1 - u1* exp(-u2* t)) of (5.170) a new plan begins: at the vehicle's
         own speed (0 from rest or below u1*'s floor; the ramp done at the held speed), so a plan made
-        under way (re-acquisition, the end of a run-up) does not halve the target's speed at once."""
+        under way (a re-acquisition) does not halve the target's speed at once."""
         sp = self.ctrl.gains.speed
         ratio = min(self._u / self.speed, 1.0) if self.speed > 0 else 0.0
         if ratio <= 1.0 - sp.u1:
@@ -329,7 +332,8 @@ class Executor:
         if self.tau_rate is not None:
             lo, hi = self.tau_limits if self.tau_limits is not None else (np.full(6, -np.inf), np.full(6, np.inf))
             r = self.tau_rate * h
-            self.ctrl.tau_limits = (np.maximum(lo, self._tau_prev - r), np.minimum(hi, self._tau_prev + r))
+            prev = np.minimum(np.maximum(self._tau_prev, lo), hi)  # a fallback's tau may lie outside
+            self.ctrl.tau_limits = (np.maximum(lo, prev - r), np.minimum(hi, prev + r))
         tau, events = self._step(t, eta, nu, h)
         self._tau_prev = np.asarray(tau, float)
         self._u = float(nu[0])

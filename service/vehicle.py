@@ -1,7 +1,7 @@
 """What the mission stage needs to know of the vehicle: cruise speed, top speed, minimum turn radius.
 
-Both are derived from the preset's lumped torpedo parameters (3.49) and its
-actuator limits, so another preset gets its own figures:
+All are derived from the preset (its lumped torpedo parameters (3.49), actuators
+and cruise speed), so another preset gets its own figures:
 
 * **Top speed** the propeller can hold: d1 u + d_u u^2 = 0.8 X_max (a 20 %
   thrust reserve for the controller's transients).
@@ -26,7 +26,8 @@ actuator limits, so another preset gets its own figures:
 * **Cruise speed and look-ahead** (control.speed / control.delta = "auto"): the
   preset's ``cruise_speed`` (the dissertation's 0.6344 m/s when it has none), and
   delta = 0.22 m x speed / 0.6344 m/s: the dissertation's look-ahead *time* (0.35 s)
-  kept at any speed. The torpedo's defaults are the dissertation's exactly.
+  at the configured speed (resolved once: DO_CHANGE_SPEED keeps delta). The torpedo's
+  defaults are the dissertation's exactly.
 * **tau rate limits** (``tau_rate_limits``): per DOF, the sum of what each actuator's
   rate limit allows (a column's N/s or N m/s; a fin's rad/s times its moment per rad at
   the cruise speed); None when no actuator has one. The executor narrows the law's

@@ -23,7 +23,8 @@ PARAMS = load_preset()
 
 def test_velocity_bias_learnt_and_gnss_corrections_bounded():
     """Straight flight, exact state at 5 Hz except a constant 5 mm/s velocity bias and 1 m GNSS
-    fixes every second: the estimate streams the fixes (no snap, no reference jump), moves by
+    fixes every second: the first fix snaps (one reference jump: no stream yet), the rest stream
+    (no further snap), the estimate moves by
     at most v_correction per second through them, and learns the bias. Residual allowed: the
     linear position/bias loop's own decay over the run (s^2 + K s + k_b, streaming constants),
     times the bias, plus the bias noise the fixes leave, 5 x sigma_f sqrt(k_b^2 I) with
@@ -50,7 +51,7 @@ def test_velocity_bias_learnt_and_gnss_corrections_bounded():
             pc_prev, ta_prev = pc, est._ta
         for _ in range(4):
             sim.step(tau, h / 4)
-    assert est.streaming and est.jumps == 0
+    assert est.streaming and est.jumps == 1
     assert worst_rate <= c.v_correction * (1 + 1e-9)
     K, kb = 1.0 / c.T_fix, 1.0 / (c.T_fix * c.T_fix_bias)
     M = np.array([[-K, -1.0], [kb, 0.0]])  # (position error, bias error)

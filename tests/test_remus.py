@@ -143,18 +143,19 @@ def test_lag_feed_forward_brings_each_actuator_to_its_setpoint_in_one_period():
     """First-order lag held over h: x(h) = c + (x0 - c) exp(-h/T); with c = x0 + (x_set - x0) /
     (1 - exp(-h/T)) that is x_set exactly, checked against the simulator's own RK4 integration of
     the lags (fins 0.1 s, propeller 1 s) where the limits allow; beyond them the command is the
-    limit and the state moves toward it."""
+    limit and the state moves toward it; the propeller is never reversed to reach zero sooner."""
     from auvmission.vehicle_sim import Allocation, Simulator
     from auvmission.vehicle_sim.actuators import LagInverse
 
     alloc = Allocation.from_params(REMUS)
     lag = LagInverse(alloc.set)
-    sim = Simulator(REMUS, "rk4", actuators="underactuated", nu0=[1.5, 0, 0, 0, 0, 0])
+    lag.x = np.array([0.0, 0.0, 1200.0])  # fins centred, propeller turning
+    sim = Simulator(REMUS, "rk4", actuators="underactuated", nu0=[1.5, 0, 0, 0, 0, 0], actuator0=lag.x)
     rng = np.random.default_rng(5)
     h = 0.02
     for k in range(40):
         x0 = sim.actuator_state
-        target = x0 + rng.normal(size=3) * [0.004, 0.004, 5.0]  # reachable within one period
+        target = x0 + rng.normal(size=3) * [0.004, 0.004, 5.0]
         if k % 10 == 9:
             target = alloc.set.hi * 2  # beyond the limits
         c = lag(target, h)
@@ -163,9 +164,15 @@ def test_lag_feed_forward_brings_each_actuator_to_its_setpoint_in_one_period():
         x = sim.actuator_state
         assert np.allclose(lag.x, x, rtol=0, atol=1e-6 * np.maximum(1, np.abs(x)))  # prediction = plant
         if k % 10 != 9:
-            assert np.allclose(x, target, rtol=0, atol=1e-6 * np.maximum(1, np.abs(target)))
+            free = (c > alloc.set.lo) & (c < alloc.set.hi)  # the limits allow it
+            assert free[:2].all()  # small fin steps always are
+            assert np.allclose(x[free], target[free], rtol=0, atol=1e-6 * np.maximum(1, np.abs(target[free])))
         else:
             assert np.all(c == alloc.set.hi) and np.all(np.abs(x - alloc.set.hi) < np.abs(x0 - alloc.set.hi))
+    # zero thrust is reached without reversing the propeller; the safe state sends the setpoint itself
+    c = lag(np.zeros(3), h)
+    assert c[2] == 0.0 and lag.x[2] > 0.0
+    assert np.all(lag(np.array([0.1, -0.1, 500.0]), h, feed_forward=False) == [0.1, -0.1, 500.0])
 
 
 def test_u_on_disturbances_are_carried_by_the_inertia_ratio():

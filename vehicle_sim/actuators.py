@@ -363,16 +363,22 @@ class LagInverse:
     def __init__(self, aset: "ActuatorSet"):
         self.set = aset
         self.x = np.zeros(aset.n)
+        self._motor = np.array([a.kind in ("propeller", "thruster") for a in aset.actuators])
 
-    def reset(self, state=None) -> None:
-        self.x = np.zeros(self.set.n) if state is None else np.asarray(state, float).copy()
-
-    def __call__(self, setpoint, h: float) -> np.ndarray:
+    def __call__(self, setpoint, h: float, feed_forward: bool = True) -> np.ndarray:
+        """The command for this period (``feed_forward=False``: the setpoint itself, e.g. zero in the
+        safe state; the prediction follows either way). For propellers and thrusters the feed-forward
+        never reverses the setpoint's sign (no full reverse to reach zero thrust sooner); fins may
+        cross zero to reach a smaller deflection in time."""
         a = self.set
-        sp = np.asarray(setpoint, float)
+        sp = a.clip(setpoint)
         lagged = a.tc > 0
         gain = np.where(lagged, -np.expm1(-h / np.where(lagged, a.tc, 1.0)), 1.0)  # 1 - exp(-h/T)
-        c = a.clip(np.where(lagged, self.x + (sp - self.x) / gain, sp))
+        c = sp
+        if feed_forward:
+            c = a.clip(np.where(lagged, self.x + (sp - self.x) / gain, sp))
+            keep = np.where(sp >= 0, np.maximum(c, 0.0), np.minimum(c, 0.0))
+            c = np.where(self._motor, keep, c)
         step = np.clip(gain * (c - self.x), -a.rate * h, a.rate * h)
         self.x = np.where(lagged, self.x + step, c)
         return c

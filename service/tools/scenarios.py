@@ -39,8 +39,9 @@ from ...control.gains import holding
 from ...planner import table_7_1
 from ...planner.feeder import RawSamples, SampleFeeder
 from ..sitl import inertia_ratio, u_on_for
-from ..vehicle import roll_mode, tau_limits
+from ..vehicle import DISSERTATION_SPEED, cruise, roll_mode, tau_limits
 from ...vehicle_sim import Allocation, SimulationError, Simulator, load_preset
+from ...vehicle_sim.actuators import LagInverse
 from ...vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
 
 __all__ = ["Scenario", "RunResult", "SCENARIOS", "run", "scenario", "monte_carlo", "path_distance", "at_rate",
@@ -172,6 +173,7 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
     # actuator models (fins, propeller): tau -> commands at the vehicle's speed, stepped through their dynamics
     alloc = Allocation.from_params(params)
     models = alloc.model
+    lag = LagInverse(alloc.set) if models else None  # the service's actuator-lag feed-forward
     ref, feeder = _reference(sc)
     nav = est = None
     if sc.nav is not None:
@@ -243,7 +245,7 @@ def run(sc: Scenario, t_end: float | None = None, progress: Callable[[float, dic
                 progress(t, {"d_e": d.d_e, "sigma": state.sigma, "sigma_end": ref.sigma_range[1]})
         try:
             if models:
-                sim.step_commands(alloc.allocate(tau, x[6:]).command, hp)
+                sim.step_commands(lag(alloc.allocate(tau, x[6:]).command, sc.h_control), hp)
             for _ in range(n_sub - 1 if models else n_sub):
                 sim.step(np.zeros(6) if models else tau, hp)
         except SimulationError as e:
@@ -441,15 +443,19 @@ _add(Scenario(
     band=(0.1, 0.27),
     provenance={"way-points (x_3 = 17.10 typo fixed), W = 7, gains, speed profile, disturbances from 100 s, ode1": _DISS,
                 "vehicle (surrogate), step 1 ms, chord start velocity, feed schedule, start pose, bounds (2 N heave)": _REC}))
-_R = inertia_ratio(load_preset("remus100"))
+_REMUS = load_preset("remus100")
+_R = inertia_ratio(_REMUS)
+_SPEED, _DELTA = cruise(_REMUS, {"speed": "auto", "delta": "auto"})
 _add(at_rate(replace(
-    SCENARIOS["U-ON"], name="U-ON-REMUS", preset="remus100", saturate=True, nu0=(1.5, 0.0, 0.0, 0.0, 0.0, 0.0),
-    gains=holding(replace(UnderactuatedGains.u_on(), delta=0.22 * 1.5 / 0.6344, taper_distance=2.0 * 1.5 / 0.6344), 1.5),
+    SCENARIOS["U-ON"], name="U-ON-REMUS", preset="remus100", saturate=True, nu0=(_SPEED, 0.0, 0.0, 0.0, 0.0, 0.0),
+    gains=holding(replace(UnderactuatedGains.u_on(), delta=_DELTA, taper_distance=2.0 * _SPEED / DISSERTATION_SPEED),
+                  _SPEED),
     t_end=700.0,
-    disturbance=u_on_for(load_preset("remus100")),
+    disturbance=u_on_for(_REMUS),
     disturbance_bound=tuple(float(b) for b in np.array(SCENARIOS["U-ON"].disturbance_bound) * _R),
     description="U-ON on the REMUS 100 (Fossen 2021): fins and propeller through their models and lags, passive "
-                "roll, 1.5 m/s held with delta scaled to the same look-ahead time, law at 50 Hz, RK4 plant at 5 ms, "
+                "roll, 1.5 m/s held with delta and the end taper scaled to the same look-ahead time, lag "
+                "feed-forward, law at 50 Hz, RK4 plant at 5 ms, a start at cruise speed (propeller at rest), "
                 "the U-ON disturbances from 100 s scaled by the inertia ratio (the same accelerations as on the "
                 "dissertation's vehicle)",
     provenance={"vehicle, actuator models, cruise speed, passive roll, 50 Hz, start at cruise speed": "beyond the "
