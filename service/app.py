@@ -118,7 +118,8 @@ class Service:
             limits = None  # general columns: the allocation bounds tau (and reports saturation)
         self.executor = Executor(lumped, self.gains, c["disturbance_bound"], c["window"], c["planner"], self.limits,
                                  speed, limits, None if kind == "exact" else self.nav.config, roll_mode(params),
-                                 tau_rate_limits(params, speed=speed))
+                                 tau_rate_limits(params, speed=speed),
+                                 (lambda u: tau_limits(params, speed=u)) if self.alloc.model else None)
         self.executor.items, self.executor.home = items, home
         self.protocol = MissionProtocol(self.sysid, self.compid, items, m["max_items"], m["local_int_scale"],
                                         clear_guard=lambda: self.commander.clear_guard(), deferred_commit=True,

@@ -123,8 +123,10 @@ def _target(leg: Leg, key: int) -> Target:
 class Executor:
     def __init__(self, lumped: dict, gains: UnderactuatedGains, disturbance_bound=(1.0,) * 6, window: int = 7,
                  kind: str = "bspline", limits: MissionLimits | None = None, speed: float | None = None,
-                 tau_limits=None, offsets: EstimatorConfig | None = None, roll: str = "actuated", tau_rate=None):
+                 tau_limits=None, offsets: EstimatorConfig | None = None, roll: str = "actuated", tau_rate=None,
+                 limits_at=None):
         self.lumped, self.base_gains, self.bound = lumped, gains, disturbance_bound
+        self.limits_at = limits_at  # speed -> tau limits, for actuators whose limits depend on it (fins)
         self._u = 0.0  # the surge speed at the last step (m/s)
         self.tau_rate = None if tau_rate is None else np.asarray(tau_rate, float)  # |dtau/dt| per DOF (vehicle.py)
         self._tau_prev = np.zeros(6)
@@ -177,6 +179,7 @@ class Executor:
                                  f"{self.limits.max_first_distance:.0f} m (mission.max_first_distance): wrong home?")
         self.items, self.home = tuple(items), home
         self.speed = self.commanded_speed if self.commanded_speed is not None else self.default_speed
+        self._limits_for_speed()
         self._new_plan(fp, t)
         self.reacquisitions = 0
         self.flown, self.t_start, self._last_pos = 0.0, t, eta[:3].copy()
@@ -235,8 +238,14 @@ class Executor:
 
     def _apply_speed(self, speed: float | None) -> None:
         self.speed = self.default_speed if speed is None else speed
+        self._limits_for_speed()
         if self.running:
             self.ctrl.gains = holding(self.ctrl.gains, self.speed)
+            self.ctrl.tau_limits = self.tau_limits
+
+    def _limits_for_speed(self) -> None:
+        if self.limits_at is not None:
+            self.tau_limits = self.limits_at(self.speed)
 
     def set_speed(self, speed: float) -> None:
         """DO_CHANGE_SPEED as a command: the held speed from now on (also for a mission started later)."""

@@ -36,8 +36,9 @@ and cruise speed), so another preset gets its own figures:
 * **Roll**: a preset whose underactuated set cannot make a roll moment (REMUS 100:
   fins and a propeller) runs the law with passive roll (control/backstepping.py).
 * **tau limits** the law saturates at: per DOF, the sum of what each actuator gives
-  at its limits; for actuator models at the cruise speed (fin moments scale with
-  U^2, the propeller with the advance number there).
+  at its limits; for actuator models at the held speed (fin moments scale with U^2,
+  the propeller with the advance number there; the executor re-derives them when
+  DO_CHANGE_SPEED changes the held speed).
 """
 
 from __future__ import annotations

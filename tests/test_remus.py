@@ -228,3 +228,24 @@ def test_remus_flies_a_survey_from_rest_through_its_actuators():
     assert math.exp(-gains.speed.u2 * ex._ramp_time()) < 1e-12
     ex._u = 0.0
     assert ex._ramp_time() == 0.0
+
+
+def test_fin_limits_follow_a_speed_change():
+    """DO_CHANGE_SPEED on remus100: the law's tau limits are the fins' at the new held speed
+    (U^2), in the running controller and for the next start."""
+    from mission_patterns import HOME, mission_items
+
+    from auvmission.service.app import build_gains
+    from auvmission.service.config import load_config
+    from auvmission.service.executor import Executor, MissionLimits
+
+    cfg = load_config(None)
+    gains, _ = build_gains(cfg, REMUS)
+    ex = Executor(REMUS.lumped(), gains, cfg["control"]["disturbance_bound"], 7, "bspline",
+                  MissionLimits(turn_radius=35.0), 1.5, tau_limits(REMUS, speed=1.5), roll="passive",
+                  limits_at=lambda u: tau_limits(REMUS, speed=u))
+    ex.start(mission_items([(60.0, 0.0, 3.0)]), HOME, 0.0, np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    n15 = ex.ctrl.tau_limits[1][5]
+    ex.set_speed(1.0)
+    assert ex.ctrl.tau_limits[1][5] == pytest.approx(n15 / 1.5 ** 2, rel=1e-9)
+    assert ex.tau_limits[1][5] == pytest.approx(n15 / 1.5 ** 2, rel=1e-9)
