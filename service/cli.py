@@ -466,7 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--nav", metavar="PROFILE", choices=profile_names(),
                     help="simulated navigation system: " + ", ".join(profile_names()) + " (default ideal: the exact "
                          "state every tick); the service's state estimator runs between it and the law")
-    st.add_argument("--max-time", type=_positive, help="stop after this much simulated time (s)")
+    st.add_argument("--max-time", type=_positive, help="stop after this much vehicle time (s; with --speedup 0 "
+                    "it advances only while a mission runs)")
     st.set_defaults(func=lambda a: cmd_serve(a, sitl=True))
 
     d = sub.add_parser("demo", help="plan the chapter-7 spiral (Table 7.1) and write CSV and figure")
