@@ -13,8 +13,10 @@ and cruise speed), so another preset gets its own figures:
   R_min = m1 U^2 / (d2 |v| + d_v v^2), never below two vehicle lengths.
 * **Rudder authority** (actuator-model presets, whose fin moments are small and
   scale with U^2): never tighter than the steady turning circle the vehicle flies
-  at 2/3 of full rudder (vehicle_sim's turning-circle manoeuvre), so a third of
-  the rudder's travel stays for the controller. REMUS 100: 24.5 m.
+  at 2/3 of full rudder at the held speed (simulated, ``rudder_radius``), so a third
+  of the rudder's travel stays for the controller. REMUS 100 at 1.5 m/s: 28.2 m (at
+  2.55 m/s, full propeller: 24.5 m - the fins' moment and the hull's damping do not
+  scale alike).
 * **In a current** c the path is fixed to the ground while the vehicle turns in
   the water: where the current follows, the ground speed is U + c and the same
   ground curvature needs (U + c)^2 / U^2 times the water-relative curvature. The
@@ -91,22 +93,37 @@ def turn_radius(params, speed: float, current: float = 0.0) -> float:
     L = params.lumped()
     v = speed * math.tan(math.radians(BETA_MAX_DEG))
     side = L["d2"] * v + L["d_v"] * v * v
-    still = max(L["m1"] * speed * speed / side, 2.0 * params.length, rudder_radius(params))
+    still = max(L["m1"] * speed * speed / side, 2.0 * params.length, rudder_radius(params, speed))
     return still * ((speed + current) / speed) ** 2
 
 
 _RUDDER: dict = {}
 
 
-def rudder_radius(params) -> float:
-    """Steady turning radius at 2/3 rudder for actuator-model presets (0 for unit columns); cached."""
-    if not any(getattr(a, "kind", "column") != "column" for a in params.actuators.get("underactuated", ())):
+def rudder_radius(params, speed: float) -> float:
+    """Steady turning radius at ``speed`` with the rudder at 2/3 of its travel, for actuator-model
+    presets (0 for unit columns): propeller at the rpm that holds ``speed`` straight (thrust = the
+    lumped drag), rudder = the actuator with the most yaw authority, 200 s simulated (RK4, 20 ms),
+    circle fitted to the last 60 s. Cached per preset and speed."""
+    acts = params.actuators.get("underactuated", ())
+    if not any(getattr(a, "kind", "column") != "column" for a in acts):
         return 0.0
-    key = id(params)
+    key = (id(params), float(speed))
     if key not in _RUDDER:
-        from ..vehicle_sim.replay import manoeuvre
+        from ..vehicle_sim import Allocation, Simulator
 
-        _RUDDER[key] = (params, 0.5 * manoeuvre("turning-circle", params)["steady_turning_diameter_m"])
+        alloc = Allocation.from_params(params)
+        L = params.lumped()
+        nu = np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0])
+        cmd = alloc.allocate(np.array([L["d1"] * speed + L["d_u"] * speed * speed, 0, 0, 0, 0, 0]), nu).command
+        yaw = np.abs(alloc.effort_matrix(speed)[5] * np.maximum(np.abs(alloc.lo), np.abs(alloc.hi)))
+        k = int(np.argmax(np.where([a.kind == "fin" for a in alloc.actuators], yaw, 0.0)))
+        cmd[k] = 2.0 / 3.0 * alloc.hi[k]
+        sim = Simulator(params, "rk4", actuators="underactuated", nu0=nu, actuator0=cmd)
+        xy = sim.run_commands(cmd, 0.02, 10000)[-3000:, :2]
+        A = np.column_stack([2 * xy[:, 0], 2 * xy[:, 1], np.ones(len(xy))])
+        (cx, cy, c), *_ = np.linalg.lstsq(A, (xy ** 2).sum(axis=1), rcond=None)
+        _RUDDER[key] = (params, math.sqrt(c + cx * cx + cy * cy))
     return _RUDDER[key][1]
 
 

@@ -107,16 +107,31 @@ def test_remus_gains_are_admissible_at_the_service_rate_without_a_roll_loop():
 
 def test_remus_tau_limits_and_turn_radius_come_from_its_actuator_models():
     """Fin moments at the cruise speed, 1/2 rho U^2 A CL_delta delta_max x_fin; the turn radius no
-    tighter than the 2/3-rudder turning circle the vehicle itself flies."""
+    tighter than the 2/3-rudder turning circle the vehicle itself flies at that speed."""
     lo, hi = tau_limits(REMUS, speed=1.5)
     fin = 0.5 * REMUS.rho * 1.5 ** 2 * 0.0133 * 0.26179939 * 0.8
     assert hi[5] == pytest.approx(0.5 * fin, rel=1e-6)  # rudder CL_delta 0.5
     assert hi[4] == pytest.approx(0.7 * fin, rel=1e-6)  # stern planes CL_delta 0.7
     assert lo[3] == hi[3] == 0.0 and lo[0] < 0 < hi[0]
-    from auvmission.vehicle_sim.replay import manoeuvre
+    # the turn radius is the circle REMUS flies at 1.5 m/s with 2/3 rudder; measured here with the
+    # propeller rpm found by bisection on the straight-line speed (the service takes the rpm that
+    # matches the lumped drag): R changes by 15 % between 1.5 and 2.55 m/s, so 3 % is ~0.25 m/s of
+    # speed, far more than the two ways of holding 1.5 m/s differ
+    from auvmission.service.vehicle import rudder_radius
+    from auvmission.vehicle_sim import Simulator
 
-    circle = manoeuvre("turning-circle", REMUS)["steady_turning_diameter_m"] / 2
-    assert turn_radius(REMUS, 1.5) == pytest.approx(circle, rel=1e-9)
+    lo_n, hi_n = 200.0, 1525.0
+    for _ in range(12):
+        n = (lo_n + hi_n) / 2
+        sim = Simulator(REMUS, "rk4", actuators="underactuated", nu0=[1.5, 0, 0, 0, 0, 0], actuator0=[0, 0, n])
+        sim.run_commands([0.0, 0.0, n], 0.05, 1200)
+        lo_n, hi_n = (n, hi_n) if sim.nu[0] < 1.5 else (lo_n, n)
+    rud = 2 / 3 * 0.2617993877991494
+    sim = Simulator(REMUS, "rk4", actuators="underactuated", nu0=[1.5, 0, 0, 0, 0, 0], actuator0=[rud, 0, n])
+    xy = sim.run_commands([rud, 0.0, n], 0.05, 6000)[-2400:, :2]  # the last 120 s: more than one circle
+    centre = xy.mean(axis=0)  # over whole circles the centroid is near the centre
+    radius = float(np.linalg.norm(xy - centre, axis=1).mean())
+    assert turn_radius(REMUS, 1.5) == rudder_radius(REMUS, 1.5) == pytest.approx(radius, rel=0.03)
 
 
 def test_u_on_remus_follows_the_path_without_a_fault():
