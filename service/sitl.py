@@ -13,6 +13,7 @@ water, i.e. drifting with the current (nu is over ground).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -94,6 +95,11 @@ class SitlBackend:
         eta = self.sim.eta
         eta[:3] += np.asarray(shift, float)
         self.sim.reset(eta, self.sim.nu, self.sim.t, self.sim.actuator_state if self.models else None)
+        if self.nav is not None:  # what the navigation system has measured moves with the frame
+            self.nav.shift(shift)
+            if self._last is not None:
+                last = self._last
+                self._last = replace(last, eta=np.concatenate([last.eta[:3] + np.asarray(shift, float), last.eta[3:]]))
 
     def close(self) -> None:
         self.tau = (0.0,) * 6

@@ -134,3 +134,28 @@ def test_profiles_are_documented_and_validated():
         m = NavModel("dvl-ins")
         m.sample(1.0, X0, V0)
         m.sample(0.5, X0, V0)
+
+
+def test_a_frame_shift_moves_the_undelivered_samples_with_it():
+    """DO_SET_HOME moves the local frame (SitlBackend.shift_origin): samples the navigation system
+    measured but has not delivered yet (latency) move with it, so the frame change is no jump."""
+    import numpy as np
+
+    from auvmission.service.sitl import SitlBackend
+    from auvmission.vehicle_sim import load_preset
+    from auvmission.vehicle_sim.navigation import NavModel
+
+    be = SitlBackend(load_preset(), nav=NavModel("degraded", 3))
+    d = np.array([100.0, -50.0, 0.0])
+    for _ in range(2000):  # until a sample is in flight (100 ms latency)
+        be.advance(0.005)
+        be.read()
+        if be.nav._pending:
+            break
+    assert be.nav._pending
+    be.shift_origin(d)
+    for _ in range(200):
+        be.advance(0.005)
+        after = be.read()
+        # every state read after the shift is in the new frame: within the profile's error of the truth
+        assert np.all(np.abs(after.eta[:3] - be.truth()[0][:3]) <= be.nav.error_bound(5.0)[:3] + 0.05)

@@ -282,6 +282,13 @@ class NavModel:
             out = replace(out, received=t)
         return out
 
+    def shift(self, d) -> None:
+        """The local frame's origin moved by -d (the vehicle now at eta[:3] + d): samples measured
+        but not yet delivered move with it, so the frame change shows as no jump."""
+        d = np.asarray(d, float)
+        self._pending = deque((due, replace(s, eta=np.concatenate([np.asarray(s.eta[:3]) + d, s.eta[3:]])))
+                              for due, s in self._pending)
+
     # -- stated accuracy ----------------------------------------------------
     def error_bound(self, n_sigma: float = 5.0) -> np.ndarray:
         """Per-state bound (12,) on |reported - exact| for any sample: n_sigma times the white
