@@ -120,35 +120,40 @@ def test_T5_and_X_are_the_exact_time_derivatives_of_u_d_and_v2d():
         assert np.allclose(dv2d, x["X"] + x["B"] @ a[:3], rtol=1e-6, atol=1e-7)
 
 
+def error_dynamics(ctrl, sigma, eta, nu, t):
+    """The plant's (3.49) step from (eta, nu) under the controller's tau, by central differences:
+    (tau, d, du~/dt, M2 v2~dot, the right-hand side of (5.199) with the true theta3)."""
+    L = LUMPED
+    tau, d = _at(ctrl, t, eta, nu, sigma)
+    nud = model.nu_dot(PARAMS, eta, nu, tau)
+    etad = model.J(eta) @ nu
+    dt = 1e-5
+    plus = _at(ctrl, t + dt, eta + dt * etad, nu + dt * nud, sigma + dt * d.sigma_dot)[1]
+    minus = _at(ctrl, t - dt, eta - dt * etad, nu - dt * nud, sigma - dt * d.sigma_dot)[1]
+    dut = (plus.u_tilde - minus.u_tilde) / (2 * dt)
+    v2t = np.array(d.v2_tilde)
+    dv2t = (np.array(plus.v2_tilde) - np.array(minus.v2_tilde)) / (2 * dt)
+    m = np.array([L["m4"], L["m5"], L["m6"]])
+    p, q, r = nu[3:]
+    C2 = np.array([[0, m[2] * r, -m[1] * q], [-m[2] * r, 0, m[0] * p], [m[1] * q, -m[0] * p, 0]])
+    D2 = np.diag([L["d4"] + L["d_p"] * abs(p), L["d5"] + L["d_q"] * abs(q), L["d6"] + L["d_r"] * abs(r)])
+    rhs2 = -C2 @ v2t - D2 @ v2t + d.extras["F"] @ ctrl.theta3_true + tau[3:]
+    return tau, d, dut, m * dv2t, rhs2
+
+
 def test_regressors_reproduce_the_error_dynamics():
     """With the true parameters and no disturbance, the plant (3.49) satisfies
     m1 u~dot = -(d1 + du|u|) u~ + theta1^T f1 + tau_u (5.187) and
     M2 v2~dot = -C2 v2~ - D2 v2~ + F theta3 + tau_2 (5.199): the basis vectors
     f1 (5.184) and F (5.208)-(5.214) are right, entry by entry in effect."""
     ctrl = _controller()
-    th1, th3 = ctrl.theta1_true, ctrl.theta3_true
-    L = LUMPED
+    th1, L = ctrl.theta1_true, LUMPED
     rng = np.random.default_rng(12)
     for sigma, eta, nu, t in _states(rng, 25):
-        tau, d = _at(ctrl, t, eta, nu, sigma)
-        nud = model.nu_dot(PARAMS, eta, nu, tau)
-        etad = model.J(eta) @ nu
-        dt = 1e-5
-        plus = _at(ctrl, t + dt, eta + dt * etad, nu + dt * nud, sigma + dt * d.sigma_dot)[1]
-        minus = _at(ctrl, t - dt, eta - dt * etad, nu - dt * nud, sigma - dt * d.sigma_dot)[1]
-        u = nu[0]
-        dut = (plus.u_tilde - minus.u_tilde) / (2 * dt)
-        rhs = (-(L["d1"] + L["d_u"] * abs(u)) * d.u_tilde + th1 @ d.extras["f1"] + tau[0]) / L["m1"]
+        tau, d, dut, lhs2, rhs2 = error_dynamics(ctrl, sigma, eta, nu, t)
+        rhs = (-(L["d1"] + L["d_u"] * abs(nu[0])) * d.u_tilde + th1 @ d.extras["f1"] + tau[0]) / L["m1"]
         assert dut == pytest.approx(rhs, rel=1e-5, abs=1e-6)
-        v2t = np.array(d.v2_tilde)
-        dv2t = (np.array(plus.v2_tilde) - np.array(minus.v2_tilde)) / (2 * dt)
-        m = np.array([L["m4"], L["m5"], L["m6"]])
-        pqr = nu[3:]
-        C2 = np.array([[0, m[2] * pqr[2], -m[1] * pqr[1]], [-m[2] * pqr[2], 0, m[0] * pqr[0]],
-                       [m[1] * pqr[1], -m[0] * pqr[0], 0]])
-        D2 = np.diag([L["d4"] + L["d_p"] * abs(pqr[0]), L["d5"] + L["d_q"] * abs(pqr[1]), L["d6"] + L["d_r"] * abs(pqr[2])])
-        rhs2 = -C2 @ v2t - D2 @ v2t + d.extras["F"] @ th3 + tau[3:]
-        assert np.allclose(m * dv2t, rhs2, rtol=1e-5, atol=1e-5)
+        assert np.allclose(lhs2, rhs2, rtol=1e-5, atol=1e-5)
 
 
 def test_orientation_rate_form_equals_the_dissertations_N_matrix():

@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 import pytest
-from test_control import LUMPED, PARAMS, _states
+from test_control import LUMPED, _at, _states, error_dynamics
 
-from auvmission.control import BacksteppingController, SpiralPath, UnderactuatedGains
+from auvmission.control import BacksteppingController, UnderactuatedGains
 from auvmission.control.gains import gains_for_rate
 from auvmission.control.sampled import check
 from auvmission.service.tools.scenarios import SCENARIOS, run
@@ -27,12 +27,6 @@ def _passive():
     c = BacksteppingController(UnderactuatedGains.u_off(), LUMPED, roll="passive")
     c.debug = True
     return c
-
-
-def _at(ctrl, t, eta, nu, sigma):
-    tau, _, d = ctrl.step(t, eta, nu, ctrl.initial_state(sigma), SpiralPath(), 0.0)
-    assert d.fault is None
-    return tau, d
 
 
 def test_roll_mode_follows_the_actuators():
@@ -71,23 +65,10 @@ def test_passive_roll_regressors_reproduce_the_pitch_and_yaw_error_dynamics():
     """With p_d = p the pitch and yaw rows of M2 v2~dot = -C2 v2~ - D2 v2~ + F theta3 + tau_2
     (5.199) still hold with the true parameters (the split p = p_d + v2~_1 is an identity)."""
     ctrl = _passive()
-    th3, L = ctrl.theta3_true, LUMPED
     rng = np.random.default_rng(22)
     for sigma, eta, nu, t in _states(rng, 20):
-        tau, d = _at(ctrl, t, eta, nu, sigma)
-        nud = model.nu_dot(PARAMS, eta, nu, tau)
-        etad = model.J(eta) @ nu
-        dt = 1e-5
-        plus = _at(ctrl, t + dt, eta + dt * etad, nu + dt * nud, sigma + dt * d.sigma_dot)[1]
-        minus = _at(ctrl, t - dt, eta - dt * etad, nu - dt * nud, sigma - dt * d.sigma_dot)[1]
-        v2t = np.array(d.v2_tilde)
-        dv2t = (np.array(plus.v2_tilde) - np.array(minus.v2_tilde)) / (2 * dt)
-        m = np.array([L["m4"], L["m5"], L["m6"]])
-        p, q, r = nu[3:]
-        C2 = np.array([[0, m[2] * r, -m[1] * q], [-m[2] * r, 0, m[0] * p], [m[1] * q, -m[0] * p, 0]])
-        D2 = np.diag([L["d4"] + L["d_p"] * abs(p), L["d5"] + L["d_q"] * abs(q), L["d6"] + L["d_r"] * abs(r)])
-        rhs = -C2 @ v2t - D2 @ v2t + d.extras["F"] @ th3 + tau[3:]
-        assert np.allclose((m * dv2t)[1:], rhs[1:], rtol=1e-5, atol=1e-5)
+        _, _, _, lhs2, rhs2 = error_dynamics(ctrl, sigma, eta, nu, t)
+        assert np.allclose(lhs2[1:], rhs2[1:], rtol=1e-5, atol=1e-5)
 
 
 def test_remus_gains_are_admissible_at_the_service_rate_without_a_roll_loop():

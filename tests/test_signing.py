@@ -263,6 +263,15 @@ def test_ten_thousand_unsigned_fuzz_frames_pass_nothing_through(tmp_path):
         lk.close()
 
 
+def assert_replays_refused(link, g, frames):
+    """Frames captured earlier, resent to ``link``: none delivered, each counted as a replay."""
+    g.target = link.address
+    for f in frames:
+        g.raw(f)
+    assert drain(link, seconds=0.3) == []
+    assert link.refused == {"replay": len(frames)}
+
+
 def test_restart_with_require_refuses_frames_captured_before_it(tmp_path):
     lk = make_link(tmp_path)
     g = Station(lk.address)
@@ -273,11 +282,7 @@ def test_restart_with_require_refuses_frames_captured_before_it(tmp_path):
     lk2 = make_link(tmp_path)
     try:
         assert lk2.signing.state.recovered == "clean"
-        g.target = lk2.address
-        for f in captured:
-            g.raw(f)
-        assert drain(lk2, seconds=0.3) == []
-        assert lk2.refused == {"replay": 5}
+        assert_replays_refused(lk2, g, captured)
         g.send(arm())  # the station itself goes on without noticing the restart
         assert len(drain(lk2, 1)) == 1
     finally:
@@ -296,11 +301,7 @@ def test_crash_restart_refuses_frames_accepted_after_the_last_write_and_station_
     lk2 = make_link(tmp_path, save_interval=3600.0)
     try:
         assert lk2.signing.state.recovered == "unclean"
-        g.target = lk2.address
-        for f in captured:
-            g.raw(f)
-        assert drain(lk2, seconds=0.3) == []
-        assert lk2.refused == {"replay": 3}
+        assert_replays_refused(lk2, g, captured)
         # the station's own next frame is behind the recovery floor too: it gets a signed SYSTEM_TIME ...
         g.send(arm())
         drain(lk2, seconds=0.2)

@@ -410,9 +410,11 @@ class Allocation:
             if params is None:
                 raise ValueError("actuator models need the vehicle parameters (Allocation.from_params)")
             self.set = ActuatorSet(params, self.actuators)
+            self._force = self.set.make_force_fn()  # the simulator's generated force function
             self.params = params
             self.B = self.effort_matrix(params.nominal_speed)
             self.served = self._served_dofs(self.B)
+            self._served_slow = self._served_dofs(self.effort_matrix(0.0))  # fins without flow: no authority
             return
         self.B = np.array([a.column for a in actuators], float).T  # (6, n)
         Bc = self.B[list(self.dofs)]
@@ -497,8 +499,6 @@ class Allocation:
         if nu is None or speed >= 0.1 * self.params.nominal_speed:
             served = self.served
         else:
-            if getattr(self, "_served_slow", None) is None:
-                self._served_slow = self._served_dofs(self.effort_matrix(0.0))
             served = self._served_slow
         if not served:  # e.g. fins only at rest
             cmd = np.zeros(len(self.actuators))
@@ -508,8 +508,6 @@ class Allocation:
         P = np.linalg.inv(Bs) if Bs.shape[0] == Bs.shape[1] else np.linalg.pinv(Bs)  # small: 3 x 3 for a torpedo
         target = tau[rows]
         effort = P @ target
-        if getattr(self, "_force", None) is None:
-            self._force = self.set.make_force_fn()  # the simulator's generated force function
         u, v, w = (float(x) for x in nu_r[:3])
         scale = np.abs(target).max() + 1e-9
         for _ in range(3):  # refine on the model's actual forces (fin drag, side forces, K_T(J))
@@ -534,5 +532,5 @@ class Allocation:
         c = np.clip(np.asarray(command, float), self.lo, self.hi)
         if not self.model:
             return self.B @ c
-        nu_r = np.array([self.params.nominal_speed, 0, 0, 0, 0, 0]) if nu is None else np.asarray(nu, float)
-        return self.set.forces(nu_r, c)
+        u, v, w = (self.params.nominal_speed, 0.0, 0.0) if nu is None else (float(x) for x in nu[:3])
+        return np.array(self._force(u, v, w, *c.tolist()))
