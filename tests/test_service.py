@@ -343,6 +343,15 @@ def test_bad_configuration_is_refused_with_the_key(tmp_path, capsys):
     assert "control.windo" in capsys.readouterr().err
     assert main(["sitl", "--set", "sitl.speedup='fast'"]) == 2
     assert "sitl.speedup" in capsys.readouterr().err
+    for bad in ("control.speed=-1", "control.speed=true", "control.delta='fast'", "control.delta=0"):
+        assert main(["sitl", "--set", bad]) == 2, bad
+        assert bad.split("=")[0] + ' must be "auto" or a positive number' in capsys.readouterr().err
+    preset = tmp_path / "p.toml"  # a preset whose cruise speed is not a speed
+    from auvmission.vehicle_sim.params import _PRESETS
+
+    preset.write_text((_PRESETS / "remus100.toml").read_text().replace("cruise_speed = 1.5", 'cruise_speed = "x"'))
+    assert main(["sitl", "--set", f"vehicle.preset='{preset}'"]) == 2
+    assert "vehicle.cruise_speed" in capsys.readouterr().err
 
 
 def test_inadmissible_rate_and_gains_are_refused(tmp_path, capsys):

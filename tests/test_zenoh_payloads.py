@@ -182,3 +182,20 @@ def test_telemetry_encoders_decode_with_rosbags():
     assert c.step == 625 and c.d_e == 0.4 and c.version == 1
     m = ts.deserialize_cdr(encode_mission(s), P.MISSION_STATE_TYPE)
     assert m.text == "way-point 2 reached" and m.current == 2 and m.count == 9
+
+
+def test_simulator_process_rejects_commands_for_another_actuator_set():
+    """An actuator_cmd with the wrong number of actuators for the simulated preset (remus100: 3) is
+    counted as rejected and never stepped; a right one is taken (real-time path)."""
+    from types import SimpleNamespace
+
+    from auvmission.service.config import load_config
+    from auvmission.service.zenoh.payloads import encode_actuator_cmd
+    from auvmission.service.zenoh.sim_process import SimProcess
+
+    sp = SimProcess(load_config(None, ["vehicle.preset=remus100"]))
+    sample = lambda data: SimpleNamespace(payload=SimpleNamespace(to_bytes=lambda: data))  # noqa: E731
+    sp._on_cmd(sample(encode_actuator_cmd(1, 0.0, [0.0] * 6, [0.1, 0.2], [0.01, 0.02], dt=0.02)))
+    assert sp.rejected == 1 and sp._latest is None
+    sp._on_cmd(sample(encode_actuator_cmd(2, 0.0, [0.0] * 6, [0.1, 0.2, 0.5], [0.01, 0.02, 700.0], dt=0.02)))
+    assert sp.rejected == 1 and sp._latest is not None and sp._latest[0].command[2] == 700.0
