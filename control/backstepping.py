@@ -302,7 +302,7 @@ class BacksteppingController:
         n = math.sqrt(n2)
         c = xe * tx + ye * ty + ze * tz
         # speed profile (5.170), tapered near a final path end
-        u0, u0t = g.speed(t, de)
+        u0, u0t, u0e = g.speed(t, de)
         vx = j11 * u + j12 * v + j13 * w  # J1 v1
         vy = j21 * u + j22 * v + j23 * w
         vz = j31 * u + j32 * v + j33 * w
@@ -319,11 +319,12 @@ class BacksteppingController:
         diag.at_end = at_end
         u0 *= taper
         u0t *= taper
+        u0e *= taper
         k_sd = 0.0 if at_end else u0 / n  # sigma_dot = (a1/de) * k_sd   (5.139)
         sdot = a1 / de * k_sd
         exd, eyd, ezd = tx * sdot - vx, ty * sdot - vy, tz * sdot - vz  # e_dot
         ded = (xe * exd + ye * eyd + ze * ezd) / de  # (5.140)
-        u0d = u0t + (taper_rate_coef * sdot * u0 / taper if taper > 0 else 0.0) - g.speed.u3 * u0 * ded  # (5.183)
+        u0d = u0t + (taper_rate_coef * sdot * u0 / taper if taper > 0 else 0.0) + u0e * ded  # (5.183)
         diag.u0, diag.sigma_dot = u0, sdot
         # arrival: the virtual target rests on the last way-point and the vehicle is at delta from it, or
         # has started to pass it; beyond this point (5.139) has no target to follow (spec 8.2)

@@ -27,9 +27,13 @@ def u0_for_speed(speed: float, gains: UnderactuatedGains) -> float:
     return speed * math.exp(gains.speed.u3 * gains.delta)
 
 
+TARGET_SPEED_MAX = 1.25  # x the held speed: above the dissertation's own peak, e^0.22 = 1.246 (SpeedProfile)
+
+
 def holding(gains: UnderactuatedGains, speed: float) -> UnderactuatedGains:
-    """``gains`` with the speed profile set to hold ``speed`` (its transient and u3* kept)."""
-    return replace(gains, speed=replace(gains.speed, u0=u0_for_speed(speed, gains)))
+    """``gains`` with the speed profile set to hold ``speed`` (its transient and u3* kept), the
+    target's speed capped at TARGET_SPEED_MAX times it."""
+    return replace(gains, speed=replace(gains.speed, u0=u0_for_speed(speed, gains), u_max=TARGET_SPEED_MAX * speed))
 
 
 def gains_for_rate(lumped: dict, rate_hz: float, *, speed: float, delta: float, k1: float, c_u: float, k2, k3,

@@ -54,19 +54,29 @@ class PlannedPath:
 
 @dataclass(frozen=True)
 class SpeedProfile:
-    """u0(t, d_e) = u0* (1 - u1* exp(-u2* t)) exp(-u3* d_e)   (5.170), (7.2) with t0 = 0."""
+    """u0(t, d_e) = min(u0* (1 - u1* exp(-u2* t)) exp(-u3* d_e), u_max)   (5.170), (7.2) with t0 = 0.
+
+    ``u_max`` is not in the dissertation: its profile peaks at u0* (d_e = 0), which is
+    e^(u3* delta) = 1.25 times the held speed for its delta = 0.22 m, but e^5.6 times for a
+    look-ahead of metres (a fin-steered vehicle, service/vehicle.py), where a vehicle a few
+    metres inside delta would send the target off at many times its speed. Capped, the
+    profile's derivatives are zero (the law sees a constant target speed)."""
 
     u0: float
     u1: float = 0.5
     u2: float = 2.0
     u3: float = 1.0
+    u_max: float = math.inf
 
     def __post_init__(self):
-        if not (self.u0 > 0 and 0 < self.u1 < 1 and self.u2 > 0 and self.u3 > 0):
-            raise ValueError(f"speed profile needs u0* > 0, 0 < u1* < 1, u2*, u3* > 0: {self}")
+        if not (self.u0 > 0 and 0 < self.u1 < 1 and self.u2 > 0 and self.u3 > 0 and self.u_max > 0):
+            raise ValueError(f"speed profile needs u0* > 0, 0 < u1* < 1, u2*, u3*, u_max > 0: {self}")
 
-    def __call__(self, t: float, d_e: float) -> tuple[float, float]:
-        """(u0, du0/dt at fixed d_e)."""
+    def __call__(self, t: float, d_e: float) -> tuple[float, float, float]:
+        """(u0, du0/dt at fixed d_e, du0/dd_e at fixed t)."""
         e2 = math.exp(-self.u2 * t)
         e3 = math.exp(-self.u3 * d_e)
-        return self.u0 * (1.0 - self.u1 * e2) * e3, self.u0 * self.u1 * self.u2 * e2 * e3
+        u0 = self.u0 * (1.0 - self.u1 * e2) * e3
+        if u0 > self.u_max:
+            return self.u_max, 0.0, 0.0
+        return u0, self.u0 * self.u1 * self.u2 * e2 * e3, -self.u3 * u0

@@ -56,7 +56,7 @@ def build_gains(cfg: dict, params):
     "auto" speed and delta resolved by ``vehicle.cruise``, passive roll where the preset has no roll
     actuator) and the report."""
     c = cfg["control"]
-    speed, delta = cruise(params, c)
+    speed, delta = cruise(params, c, cfg["mission"]["design_current"])
     return gains_for_rate(params.lumped(), c["rate_hz"], speed=speed, delta=delta, k1=c["k1"], c_u=c["c_u"],
                           k2=c["k2"], k3=c["k3"], disturbance_bound=c["disturbance_bound"], roll=roll_mode(params))
 

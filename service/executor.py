@@ -53,7 +53,7 @@ from .mission import NAV_COMMANDS, MissionError, MissionItem
 __all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "Reacquired", "MissionLimits",
            "extends"]
 
-START_AHEAD = 2.0  # m
+START_AHEAD = 2.0  # m: a new plan starts this far ahead of the vehicle, and beyond the look-ahead (d_e(t0) > delta, (6.36))
 LEVEL_PITCH = math.radians(30.0)
 LEVEL_TIMEOUT = 20.0  # s
 
@@ -198,7 +198,8 @@ class Executor:
         self.running = False
         eta = np.asarray(eta, float)
         psi = float(eta[5])
-        start = eta[:3] + START_AHEAD * np.array([math.cos(psi), math.sin(psi), 0.0])
+        ahead = max(START_AHEAD, self.base_gains.delta + 1.0)
+        start = eta[:3] + ahead * np.array([math.cos(psi), math.sin(psi), 0.0])
         shaper = MissionShaper(self.limits.shape_limits, Pose(tuple(start), psi))
         targets = [_target(self.legs[j], j) for j in range(k, len(self.legs))]
         try:

@@ -29,7 +29,15 @@ and cruise speed), so another preset gets its own figures:
   preset's ``cruise_speed`` (the dissertation's 0.6344 m/s when it has none), and
   delta = 0.22 m x speed / 0.6344 m/s: the dissertation's look-ahead *time* (0.35 s)
   at the configured speed (resolved once: DO_CHANGE_SPEED keeps delta). The torpedo's
-  defaults are the dissertation's exactly.
+  defaults are the dissertation's exactly. For a fin-steered preset delta is also no
+  shorter than the **yaw authority** allows: the law points the body at the virtual
+  target d_e ~ delta ahead, so a lateral velocity v (a current across the line of sight,
+  a gust, the drift before the fins bite) turns the line of sight at v / delta, while the
+  vehicle turns at most U / R_rudder (the 2/3-rudder circle above). Keeping up with the
+  design current c: delta >= c R_rudder / U. REMUS 100 at 1.5 m/s in 0.3 m/s: 5.64 m
+  (0.52 m by the look-ahead time, and with it every flight in a current faulted within the
+  first items - the line of sight swung abeam while the vehicle, at full rudder, turned
+  at 0.05 rad/s).
 * **tau rate limits** (``tau_rate_limits``): per DOF, the sum of what each actuator's
   rate limit allows (a column's N/s or N m/s; a fin's rad/s times its moment per rad at
   the cruise speed); None when no actuator has one. The executor narrows the law's
@@ -58,14 +66,16 @@ DISSERTATION_SPEED = 0.6344  # m/s, section 7.1.2
 DISSERTATION_DELTA = 0.22  # m, section 7.1.2
 
 
-def cruise(params, control: dict) -> tuple[float, float]:
-    """(speed, delta) of the [control] section with "auto" resolved for this preset."""
+def cruise(params, control: dict, design_current: float = 0.0) -> tuple[float, float]:
+    """(speed, delta) of the [control] section with "auto" resolved for this preset and the
+    mission's design current (the yaw-authority bound on delta; module docstring)."""
     speed = control["speed"]
     if speed == "auto":
         speed = params.cruise_speed or DISSERTATION_SPEED
     delta = control["delta"]
     if delta == "auto":
-        delta = DISSERTATION_DELTA * (speed / DISSERTATION_SPEED)
+        delta = max(DISSERTATION_DELTA * (speed / DISSERTATION_SPEED),
+                    design_current * rudder_radius(params, speed) / speed)
     return float(speed), float(delta)
 
 

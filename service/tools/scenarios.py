@@ -38,8 +38,9 @@ from ...control import BacksteppingController, Diagnostics, PlannedPath, SpiralP
 from ...control.gains import holding
 from ...planner import table_7_1
 from ...planner.feeder import RawSamples, SampleFeeder
+from ..config import DEFAULTS
 from ..sitl import inertia_ratio, u_on_for
-from ..vehicle import DISSERTATION_SPEED, cruise, roll_mode, tau_limits
+from ..vehicle import DISSERTATION_DELTA, DISSERTATION_SPEED, cruise, roll_mode, tau_limits
 from ...vehicle_sim import Allocation, SimulationError, Simulator, load_preset
 from ...vehicle_sim.actuators import LagInverse
 from ...vehicle_sim.environment import Disturbance, u_off_disturbance, u_on_disturbance
@@ -445,9 +446,10 @@ _add(Scenario(
                 "vehicle (surrogate), step 1 ms, chord start velocity, feed schedule, start pose, bounds (2 N heave)": _REC}))
 _REMUS = load_preset("remus100")
 _R = inertia_ratio(_REMUS)
-_SPEED, _DELTA = cruise(_REMUS, {"speed": "auto", "delta": "auto"})
+_SPEED, _DELTA = cruise(_REMUS, {"speed": "auto", "delta": "auto"}, DEFAULTS["mission"]["design_current"])
 _add(at_rate(replace(
     SCENARIOS["U-ON"], name="U-ON-REMUS", preset="remus100", saturate=True, nu0=(_SPEED, 0.0, 0.0, 0.0, 0.0, 0.0),
+    eta0=(-2.0 - (_DELTA - DISSERTATION_DELTA), 50.0, 0.4, 0.0, 0.0, 0.0),
     gains=holding(replace(UnderactuatedGains.u_on(), delta=_DELTA, taper_distance=2.0 * _SPEED / DISSERTATION_SPEED),
                   _SPEED),
     t_end=700.0,
