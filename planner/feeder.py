@@ -11,11 +11,18 @@ tail ending at rest on the last sample) are deferred until sigma is within
 (``extend``) without disturbing anything already committed. Targets are pushed
 into the shaper only when its samples are needed, so no tick shapes the whole
 mission.
+
+``run_out`` (m, default 0): when the mission ends, one more target that far past the
+last one, level, along the last leg's horizontal direction. The path-following law
+keeps the vehicle d_e ~ delta behind the virtual target, so it stops delta short of
+the path's end; with a look-ahead of metres (a fin-steered vehicle) the executor sets
+run_out = delta and the vehicle passes over its last way-point instead.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from .window import StreamingPlanner
 
@@ -52,8 +59,10 @@ class RawSamples:
 
 class SampleFeeder:
     def __init__(self, shaper, targets=(), kind: str = "bspline", window: int = 7, v0=None,
-                 finish_margin: float = 1.0):
+                 finish_margin: float = 1.0, run_out: float = 0.0):
         self.shaper = shaper
+        self.run_out = run_out
+        self._ran_out = False
         self.targets = list(targets)  # pushed into the shaper one at a time, when its samples are needed
         self._next_target = 0
         self.window = window
@@ -96,6 +105,12 @@ class SampleFeeder:
         committed_end = self.planner.path.sigma_range[1] if self.planner.path.n_segments else 0.0
         if self.planner.path.n_segments and sigma < committed_end - self.finish_margin:
             return
+        if self.run_out > 0 and not self._ran_out:
+            self._ran_out = True
+            if self._push_run_out():
+                self._pull(want)
+                if self.pushed >= want:
+                    return
         if not self.shaper_finished:
             self.shaper.finish()
             self.shaper_finished = True
@@ -103,9 +118,23 @@ class SampleFeeder:
         if self.shaper.done and self.pushed < want:
             self.planner.finish()
 
+    def _push_run_out(self) -> bool:
+        if not self.targets or self.targets[-1].orbit_turns > 0:
+            return False
+        last = self.targets[-1]
+        prev = self.targets[-2].ned if len(self.targets) > 1 else self.shaper.start.ned
+        dx, dy = last.ned[0] - prev[0], last.ned[1] - prev[1]
+        h = math.hypot(dx, dy)
+        if h < 1e-6:
+            return False
+        k = self.run_out / h
+        end = replace(last, ned=(last.ned[0] + k * dx, last.ned[1] + k * dy, last.ned[2]), key=-1, acceptance=0.0)
+        self.targets.append(end)
+        return True
+
     def extend(self, targets) -> bool:
         """Append shaping targets; False if the shaper's end was already committed (replan instead)."""
-        if self.shaper_finished:
+        if self.shaper_finished or self._ran_out:
             return False
         self.targets += list(targets)
         return True

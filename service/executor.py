@@ -203,7 +203,7 @@ class Executor:
         shaper = MissionShaper(self.limits.shape_limits, Pose(tuple(start), psi))
         targets = [_target(self.legs[j], j) for j in range(k, len(self.legs))]
         try:
-            self.feeder = SampleFeeder(shaper, targets, self.kind, self.window)
+            self.feeder = SampleFeeder(shaper, targets, self.kind, self.window, run_out=self._run_out())
         except (ValueError, ShapingError) as e:
             raise ExecutionError(f"cannot plan the mission: {e}") from e
         self.path_ref = PlannedPath(self.feeder.path)
@@ -218,6 +218,15 @@ class Executor:
         self._levelling_since = None
         self.running = True
         self.current_seq = self.legs[k].seq
+
+    def _run_out(self) -> float:
+        """How far the path runs on past the last way-point (planner.feeder): delta, where the vehicle
+        would otherwise stop outside the item's acceptance radius (a look-ahead of metres); 0 for
+        an orbit or a surfacing at the end, and where delta is inside the radius or a sample spacing."""
+        last, delta = self.legs[-1], self.base_gains.delta
+        if last.terminal or last.orbit_turns > 0 or delta <= max(last.acceptance, self.limits.spacing):
+            return 0.0
+        return delta
 
     def _ramp_time(self) -> float:
         """Where on the start ramp (1 - u1* exp(-u2* t)) of (5.170) a new plan begins: at the vehicle's
@@ -286,6 +295,7 @@ class Executor:
                 if self.feeder.extend([_target(leg, n + j) for j, leg in enumerate(new)]):
                     self.items = tuple(items)
                     self.legs = self.legs[:n] + new
+                    self.feeder.run_out = self._run_out()
                     return f"mission extended to {len(items)} items"
         eta = np.asarray(eta, float)
         try:
