@@ -99,14 +99,28 @@ def _at(ctrl, t, eta, nu, sigma):
     return tau, d
 
 
-def test_T5_and_X_are_the_exact_time_derivatives_of_u_d_and_v2d():
+def _capped():
+    """A look-ahead of metres: at these states (d_e < 3.5 m) the target speed is at its cap."""
+    from dataclasses import replace
+
+    from auvmission.control.gains import holding
+
+    return holding(replace(UnderactuatedGains.u_off(), delta=5.0), 0.6)
+
+
+@pytest.mark.parametrize("capped", [False, True], ids=["profile", "capped"])
+def test_T5_and_X_are_the_exact_time_derivatives_of_u_d_and_v2d(capped):
     """d/dt u_d = -T5 + du_d/dv vdot + du_d/dw wdot and d/dt v2d = X + B v1dot (spec 6.3),
     checked by central differences along (eta_dot = J nu, nu_dot = a, sigma_dot, t_dot = 1)
-    for arbitrary accelerations a. Central differences have error O(dt^2) ~ 1e-8."""
-    ctrl = _controller()
+    for arbitrary accelerations a, with the speed profile (5.170) and at its cap (u_max).
+    Central differences have error O(dt^2) ~ 1e-8."""
+    gains = _capped() if capped else None
+    ctrl = _controller(gains)
     rng = np.random.default_rng(11)
     for sigma, eta, nu, t in _states(rng, 25):
         _, d = _at(ctrl, t, eta, nu, sigma)
+        if capped:
+            assert d.u0 == gains.speed.u_max
         a = rng.normal(size=6) * 0.2
         etad = model.J(eta) @ nu
         dt = 1e-5

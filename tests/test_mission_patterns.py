@@ -40,8 +40,10 @@ CASES = [  # the whole matrix (every pattern with and without the home item, cur
 ]
 
 
-def _service(tmp_path, current=None, start=START):
+def _service(tmp_path, current=None, start=START, preset=None):
     extra = ["--set", f"sitl.start=[{','.join(map(str, start))}]"]
+    if preset:
+        extra += ["--set", f"vehicle.preset={preset}"]
     if current is not None:
         extra += ["--set", f"sitl.current=[{','.join(map(str, current))}]", "--disturbance", "u-on"]
     return ServiceProcess(tmp_path, *extra, speedup=0)
@@ -62,6 +64,36 @@ def test_pattern_flies(tmp_path, name, with_home, current):
     assert f.complete and f.in_order, (f.reached, f.expected, f.texts[-5:])
     assert f.worst_reach <= ACCEPT + TOL, f.reach_distance
     assert "holding" not in " ".join(t for t in f.texts if "complete" not in t)
+
+
+REMUS_CASES = [("lawnmower-100x20", (0.0, 0.3, 0.0)),  # across the legs
+               ("zigzag-150", (-0.3, 0.0, 0.0))]  # against the mean course
+
+
+@pytest.mark.parametrize("name,current", REMUS_CASES, ids=[n for n, _ in REMUS_CASES])
+def test_remus100_flies_in_a_current(tmp_path, name, current):
+    """remus100 (fins and propeller through their models, 1.5 m/s, R = 40.5 m) in a 0.3 m/s current
+    with the U-ON disturbances: from rest, every item in order, no fault, no re-acquisition. Its
+    look-ahead is delta = 5.64 m (service/vehicle.py), so on a fly-by arc of radius R the vehicle
+    cuts inside the path by up to delta^2 / (2 R) (pure pursuit of a point delta ahead on a
+    circle), and the position the ground station reads is up to one GLOBAL_POSITION_INT period
+    (0.2 s) at the ground speed U + c later than the reach: the torpedo's 0.33 m path allowance
+    plus these two."""
+    from auvmission.service.vehicle import cruise, turn_radius
+    from auvmission.vehicle_sim import load_preset
+
+    remus = load_preset("remus100")
+    speed, delta = cruise(remus, {"speed": "auto", "delta": "auto"}, 0.3)
+    tol = 0.33 + delta ** 2 / (2 * turn_radius(remus, speed, 0.3)) + 0.2 * (speed + 0.3)
+    pts = PATTERNS[name]()
+    s = _service(tmp_path, current, preset="remus100")
+    try:
+        f = fly(s.gcs(), mission_items(pts), pts, START, speed, timeout=300.0, name=name)
+    finally:
+        s.stop()
+    assert not f.faults and f.reacquisitions == 0, (f.faults, f.texts[-5:])
+    assert f.complete and f.in_order, (f.reached, f.expected, f.texts[-5:])
+    assert f.worst_reach <= ACCEPT + tol, f.reach_distance
 
 
 @pytest.mark.parametrize("name", ["sub_mission.txt", "sub_mission_short.txt"])

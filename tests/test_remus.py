@@ -7,6 +7,7 @@ scenario through the actuator models (missions over UDP: tests/test_zenoh_servic
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -118,17 +119,51 @@ def test_remus_tau_limits_and_turn_radius_come_from_its_actuator_models():
 def test_u_on_remus_follows_the_path_without_a_fault():
     """U-ON on REMUS 100 through its fins and propeller (models and lags), passive roll, 50 Hz,
     disturbances from 100 s scaled to the same accelerations: the dissertation's U-ON band
-    (0.1, 0.27) m for delta = 0.22 m, scaled to this delta, holds after the transient, and the
+    (0.1, 0.27) m around delta = 0.22 m, as offsets from this delta, holds after the transient, and the
     distance to the path is at most d_e (the target is on the path)."""
     sc = SCENARIOS["U-ON-REMUS"]
     res = run(sc, t_end=200.0)
     m, s = res.metrics, res.series
     assert m["n_faults"] == 0, m["faults"][:3]
-    k = sc.gains.delta / 0.22
+    delta = sc.gains.delta
     after = s["t"] >= sc.transient
-    assert 0.1 * k <= s["d_e"][after].min() and s["d_e"][after].max() <= 0.27 * k
+    assert delta - 0.12 <= s["d_e"][after].min() and s["d_e"][after].max() <= delta + 0.05
     assert np.all(s["path_error"][after] <= s["d_e"][after] + 1e-6)
     assert np.abs(s["eta"][:, 3]).max() < math.radians(20)  # roll left to itself stays small
+
+
+def test_look_ahead_is_sized_from_the_yaw_authority():
+    """delta = "auto" on a fin-steered preset: no shorter than c R_rudder / U, so a lateral velocity
+    of the design current c turns the line of sight (c / delta) no faster than the rudder turns the
+    vehicle (U / R_rudder); without a design current the look-ahead time of the dissertation; the
+    torpedo (unit-column actuators, no rudder circle) keeps the dissertation's 0.22 m."""
+    from auvmission.service.vehicle import rudder_radius
+
+    auto = {"speed": "auto", "delta": "auto"}
+    speed, delta = cruise(REMUS, auto, 0.3)
+    assert speed == 1.5 and delta == pytest.approx(0.3 * rudder_radius(REMUS, 1.5) / 1.5)
+    assert 0.3 / delta == pytest.approx(1.5 / rudder_radius(REMUS, 1.5))
+    assert cruise(REMUS, auto, 0.0)[1] == pytest.approx(0.22 * 1.5 / 0.6344)
+    assert cruise(load_preset(), auto, 0.3) == (0.6344, 0.22)
+    assert cruise(REMUS, {"speed": "auto", "delta": 1.0}, 0.3)[1] == 1.0  # a configured delta is kept
+
+
+def test_target_speed_is_capped_and_the_torpedo_never_reaches_the_cap():
+    """(5.170) with u_max: at d_e far inside delta = 5.64 m the uncapped profile would send the target
+    off at e^(u3* (delta - d_e)) times the held speed; capped it is 1.25 times, with zero derivatives.
+    For the dissertation's delta the profile's peak u0* (at d_e = 0) stays below the cap."""
+    from auvmission.control.gains import TARGET_SPEED_MAX, holding
+
+    g = holding(replace(UnderactuatedGains.u_on(), delta=5.64), 1.5)
+    assert g.speed(10.0, 0.5) == (TARGET_SPEED_MAX * 1.5, 0.0, 0.0)
+    u0, u0t, u0e = g.speed(0.3, 6.0)
+    h = 1e-6
+    assert u0 < TARGET_SPEED_MAX * 1.5
+    assert u0t == pytest.approx((g.speed(0.3 + h, 6.0)[0] - g.speed(0.3 - h, 6.0)[0]) / (2 * h), rel=1e-6)
+    assert u0e == pytest.approx((g.speed(0.3, 6.0 + h)[0] - g.speed(0.3, 6.0 - h)[0]) / (2 * h), rel=1e-6)
+    assert g.speed(1e3, 5.64)[0] == pytest.approx(1.5)  # d_e = delta holds the speed
+    t = holding(UnderactuatedGains.u_on(), 0.6344).speed
+    assert t.u0 < t.u_max and t(1e3, 0.0)[0] < t.u_max
 
 
 # The service flying remus100 over UDP (in-process SITL and the simulator process over Zenoh, the

@@ -359,3 +359,45 @@ def test_bad_targets(t):
     sh = MissionShaper(ShapeLimits(turn_radius=5))
     with pytest.raises(ShapingError, match="target 42"):
         sh.push(t)
+
+
+def _fed_to_the_end(targets, run_out, start=Pose((0.0, 0.0, 1.0), 0.0)):
+    from auvmission.planner.feeder import SampleFeeder
+
+    f = SampleFeeder(MissionShaper(ShapeLimits(turn_radius=10.0), start), targets, run_out=run_out)
+    s = 0.0
+    while not f.finished:
+        s += 0.5
+        f.update(s)
+    return f
+
+
+@pytest.mark.parametrize("run_out", [4.0, 6.0, 9.5])
+def test_run_out_continues_level_past_the_last_way_point(run_out):
+    """planner.feeder run_out: the path passes through the last way-point and ends run_out beyond it,
+    along the last leg's horizontal direction at its depth (a dive does not go on deeper); nothing
+    can be appended once the run-out is shaped (the executor re-plans)."""
+    last = np.array([40.0, 30.0, 8.0])
+    f = _fed_to_the_end([Target((10.0, 0.0, 3.0), 0), Target(tuple(last), 1)], run_out)
+    lo, hi = f.path.sigma_range
+    sig = np.linspace(lo, hi, 4001)
+    pts = f.path.evaluate(sig, 0)[0]
+    u = (last - [10.0, 0.0, 3.0])[:2] / np.linalg.norm((last - [10.0, 0.0, 3.0])[:2])
+    end = last + np.r_[run_out * u, 0.0]
+    assert np.linalg.norm(pts[-1] - end) < 1e-6
+    assert np.linalg.norm(pts - last, axis=1).min() < 0.1  # through the way-point (the C2 spline eases the climb)
+    beyond = sig >= f.anchors[1]
+    z = pts[beyond, 2]  # level after the way-point (samples at its depth; the C2 spline eases into them)
+    assert np.abs(z - last[2]).max() < 0.1
+    assert not f.extend([Target((90.0, 0.0, 5.0), 2)])
+
+
+def test_no_run_out_after_a_vertical_last_leg_or_an_orbit():
+    """A last leg straight down has no horizontal direction to run out along, an orbit no end
+    to stop short of: the path ends at the last target as without a run-out."""
+    down = _fed_to_the_end([Target((20.0, 0.0, 3.0), 0), Target((20.0, 0.0, 9.0), 1)], 6.0)
+    plain = _fed_to_the_end([Target((20.0, 0.0, 3.0), 0), Target((20.0, 0.0, 9.0), 1)], 0.0)
+    assert down.path.sigma_range == plain.path.sigma_range
+    orbit = [Target((20.0, 0.0, 3.0), 0), Target((40.0, 0.0, 3.0), 1, orbit_turns=1.0, orbit_radius=12.0)]
+    a, b = _fed_to_the_end(orbit, 6.0), _fed_to_the_end(orbit, 0.0)
+    assert a.path.sigma_range == b.path.sigma_range
