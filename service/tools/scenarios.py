@@ -338,19 +338,25 @@ def _series(a: np.ndarray) -> dict:
             "path_error": c["path_error"]} | extra
 
 
-def path_distance(ref, pos, sigma0: float, iters: int = 4) -> float:
+def path_distance(ref, pos, sigma0: float, iters: int = 6) -> float:
     """Distance from the vehicle to the closest point of the path near sigma0 (Newton on
     (p_d(s) - p) . p_d'(s) = 0): the cross-track error, comparable across controllers."""
     lo, hi = ref.sigma_range
     s = min(max(sigma0, lo), hi)
-    for _ in range(iters):
+    for k in range(iters + 1):
         pd, t, a = ref.at(s)
         dx, dy, dz = pd[0] - pos[0], pd[1] - pos[1], pd[2] - pos[2]
         f = dx * t[0] + dy * t[1] + dz * t[2]
         fp = t[0] * t[0] + t[1] * t[1] + t[2] * t[2] + dx * a[0] + dy * a[1] + dz * a[2]
-        if fp <= 0:
+        if fp <= 0:  # not convex here (the path's end at rest, p' = 0): the closest of a scan behind sigma0
+            if k == 0:
+                grid = np.linspace(max(lo, s - 3.0), s, 31)
+                s = float(grid[np.argmin([math.dist(ref.at(g)[0], pos[:3]) for g in grid])])
+                continue
             break
-        s = min(max(s - f / fp, lo), hi)
+        if k == iters:
+            break
+        s = min(max(s - max(-0.5, min(0.5, f / fp)), lo), hi)  # steps of at most half a sample
     pd = ref.at(s)[0]
     return math.dist(pd, pos[:3])
 
