@@ -54,6 +54,7 @@ __all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "R
            "extends"]
 
 START_AHEAD = 2.0  # m: a new plan starts this far ahead of the vehicle, and beyond the look-ahead (d_e(t0) > delta, (6.36))
+SPEED_STEP = 0.05  # m/s: the law's speed-dependent tau limits are taken in these steps
 LEVEL_PITCH = math.radians(30.0)
 LEVEL_TIMEOUT = 20.0  # s
 
@@ -127,6 +128,7 @@ class Executor:
                  limits_at=None):
         self.lumped, self.base_gains, self.bound = lumped, gains, disturbance_bound
         self.limits_at = limits_at  # speed -> tau limits, for actuators whose limits depend on it (fins)
+        self._limits_cache: dict = {}
         self._u = 0.0  # the surge speed at the last step (m/s)
         self.tau_rate = None if tau_rate is None else np.asarray(tau_rate, float)  # |dtau/dt| per DOF (vehicle.py)
         self._tau_prev = np.zeros(6)
@@ -348,9 +350,15 @@ class Executor:
 
     def step(self, t: float, eta, nu, h: float):
         """One control period: tau and the events it produced. With actuator rate limits the law's
-        limits are narrowed to the last tau +- rate h (clipped like saturation: no wind-up)."""
+        limits are narrowed to the last tau +- rate h (clipped like saturation: no wind-up). With
+        speed-dependent actuators (fins, a propeller's advance number) the law's limits are those
+        at the vehicle's own surge speed, so its saturation and its frozen adaptation are true."""
+        lim = self.tau_limits
+        if self.limits_at is not None and self.running:
+            lim = self._limits_now(float(nu[0]))
+            self.ctrl.tau_limits = lim
         if self.tau_rate is not None:
-            lo, hi = self.tau_limits if self.tau_limits is not None else (np.full(6, -np.inf), np.full(6, np.inf))
+            lo, hi = lim if lim is not None else (np.full(6, -np.inf), np.full(6, np.inf))
             r = self.tau_rate * h
             prev = np.minimum(np.maximum(self._tau_prev, lo), hi)  # a fallback's tau may lie outside
             self.ctrl.tau_limits = (np.maximum(lo, prev - r), np.minimum(hi, prev + r))
@@ -358,6 +366,14 @@ class Executor:
         self._tau_prev = np.asarray(tau, float)
         self._u = float(nu[0])
         return tau, events
+
+    def _limits_now(self, u: float):
+        """limits_at the surge speed, in 0.05 m/s steps (cached), at least one step."""
+        k = max(1, round(abs(u) / SPEED_STEP))
+        lim = self._limits_cache.get(k)
+        if lim is None:
+            lim = self._limits_cache[k] = self.limits_at(k * SPEED_STEP)
+        return lim
 
     def _step(self, t: float, eta, nu, h: float):
         events = []

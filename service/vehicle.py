@@ -48,7 +48,9 @@ and cruise speed), so another preset gets its own figures:
 * **tau limits** the law saturates at: per DOF, the sum of what each actuator gives
   at its limits; for actuator models at the held speed (fin moments scale with U^2,
   the propeller with the advance number there; the executor re-derives them when
-  DO_CHANGE_SPEED changes the held speed).
+  DO_CHANGE_SPEED changes the held speed, and under way gives the law those at the
+  vehicle's own surge speed each tick, in 0.05 m/s steps: a law that believes in the held
+  speed's limits commands what the actuators cannot give, and adapts to it).
 """
 
 from __future__ import annotations

@@ -263,7 +263,8 @@ def test_remus_flies_a_survey_from_rest_through_its_actuators():
 
 def test_fin_limits_follow_a_speed_change():
     """DO_CHANGE_SPEED on remus100: the law's tau limits are the fins' at the new held speed
-    (U^2), in the running controller and for the next start."""
+    (U^2), in the running controller and for the next start; each control step then takes
+    them at the vehicle's own speed."""
     from mission_patterns import HOME, mission_items
 
     from auvmission.service.app import build_gains
@@ -280,3 +281,11 @@ def test_fin_limits_follow_a_speed_change():
     ex.set_speed(1.0)
     assert ex.ctrl.tau_limits[1][5] == pytest.approx(n15 / 1.5 ** 2, rel=1e-9)
     assert ex.tau_limits[1][5] == pytest.approx(n15 / 1.5 ** 2, rel=1e-9)
+    # under way the law saturates where the actuators do at the vehicle's own speed (0.05 m/s
+    # steps): a vehicle at 1.9 m/s has the fins' U^2 moments and the propeller's thrust there
+    eta = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    for u in (1.9, 0.4, 0.0):
+        ex.step(0.0, eta, np.array([u, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.02)
+        want = tau_limits(REMUS, speed=max(u, 0.05))
+        assert np.allclose(ex.ctrl.tau_limits[0], want[0]) and np.allclose(ex.ctrl.tau_limits[1], want[1])
+    assert tau_limits(REMUS, speed=1.9)[1][0] < tau_limits(REMUS, speed=1.5)[1][0]  # advance number
