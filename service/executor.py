@@ -6,7 +6,9 @@ helices where a leg is steeper than the flight-path limit, a lead-in from the
 vehicle's pose), whose evenly spaced samples stream into the window planner as
 the path variable advances (``planner.feeder``). The path starts 2 m ahead of
 the vehicle along its heading (the dissertation's initial condition: the
-virtual target d_e = 2 m ahead, gamma = 0).
+virtual target d_e = 2 m ahead, gamma = 0), delta + 1 m for a longer look-ahead
+(d_e(t0) > delta, below (6.36)); with a look-ahead beyond the last item's
+acceptance radius it runs on delta past the last way-point (``_run_out``).
 
 Speed: the configured speed and DO_CHANGE_SPEED are the surge speed the vehicle
 *holds*. The speed profile (5.170) scales u0* by exp(-u3* d_e) and the law holds
@@ -53,7 +55,7 @@ from .mission import NAV_COMMANDS, MissionError, MissionItem
 __all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "Reacquired", "MissionLimits",
            "extends"]
 
-START_AHEAD = 2.0  # m: a new plan starts this far ahead of the vehicle, and beyond the look-ahead (d_e(t0) > delta, (6.36))
+START_AHEAD = 2.0  # m: a new plan starts this far ahead of the vehicle (and beyond delta: module docstring)
 SPEED_STEP = 0.05  # m/s: the law's speed-dependent tau limits are taken in these steps
 LEVEL_PITCH = math.radians(30.0)
 LEVEL_TIMEOUT = 20.0  # s
