@@ -25,8 +25,10 @@ through the first leg ahead of it, with a STATUSTEXT.
 
 Reached: a leg is reached inside its acceptance radius once the path variable
 is near its anchor (the path point closest to it), or else at the vehicle's
-closest approach once the virtual target has passed the anchor; an orbit when
-the virtual target has completed it. Items are reported strictly in order.
+closest approach once the virtual target has passed the anchor (by delta minus the
+acceptance radius where the look-ahead is longer: the vehicle trails the target by
+~delta, and a navigation fix's jitter must not end the approach 5 m early); an orbit
+when the virtual target has completed it. Items are reported strictly in order.
 
 Re-acquisition: a controller state on a singular set (virtual target not
 ahead, straight above/below, d_e = 0) replans from the vehicle's pose to the
@@ -400,7 +402,8 @@ class Executor:
                 break
             dist = float(np.linalg.norm(np.array(leg.ned) - pos))
             last = k == len(self.legs) - 1
-            passed = sigma >= s_pass
+            # the vehicle trails the target by ~delta: closest approach counts once it can be inside the radius
+            passed = sigma >= s_pass + max(0.0, self.base_gains.delta - leg.acceptance) / self.limits.spacing
             if leg.orbit_turns > 0:
                 reached = passed
             else:

@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 import pytest
-from mission_patterns import PATTERNS, START, fly, mission_items
+from mission_patterns import PATTERNS, START, START_OF, fly, mission_items
 from service_helpers import ServiceProcess
 from test_flightplan import wpl_items
 
@@ -79,12 +79,7 @@ def test_remus100_flies_in_a_current(tmp_path, name, current):
     circle), and the position the ground station reads is up to one GLOBAL_POSITION_INT period
     (0.2 s) at the ground speed U + c later than the reach: the torpedo's 0.33 m path allowance
     plus these two."""
-    from auvmission.service.vehicle import cruise, turn_radius
-    from auvmission.vehicle_sim import load_preset
-
-    remus = load_preset("remus100")
-    speed, delta = cruise(remus, {"speed": "auto", "delta": "auto"}, 0.3)
-    tol = 0.33 + delta ** 2 / (2 * turn_radius(remus, speed, 0.3)) + 0.2 * (speed + 0.3)
+    speed, tol = _remus_tolerance(0.3)
     pts = PATTERNS[name]()
     s = _service(tmp_path, current, preset="remus100")
     try:
@@ -93,6 +88,34 @@ def test_remus100_flies_in_a_current(tmp_path, name, current):
         s.stop()
     assert not f.faults and f.reacquisitions == 0, (f.faults, f.texts[-5:])
     assert f.complete and f.in_order, (f.reached, f.expected, f.texts[-5:])
+    assert f.worst_reach <= ACCEPT + tol, f.reach_distance
+
+
+def _remus_tolerance(current: float) -> float:
+    from auvmission.service.vehicle import cruise, turn_radius
+    from auvmission.vehicle_sim import load_preset
+
+    remus = load_preset("remus100")
+    speed, delta = cruise(remus, {"speed": "auto", "delta": "auto"}, 0.3)
+    return speed, 0.33 + delta ** 2 / (2 * turn_radius(remus, speed, 0.3)) + 0.2 * (speed + current)
+
+
+def test_remus100_on_dead_reckoning_reports_no_item_early(tmp_path):
+    """remus100 on the "dvl-ins" navigation profile (the estimator's position, with its jitter):
+    the first 25 items of Table 7.1 from the dissertation's start. The vehicle trails the target
+    by delta = 5.64 m, so an item the path passes outside its radius is reported at the vehicle's
+    closest approach only once the vehicle can be there - armed as soon as the target passed the
+    item, the estimate's jitter ended the approach at 5.65 m (item 21)."""
+    pts = PATTERNS["table-7.1"]()[:25]
+    start = START_OF["table-7.1"]
+    speed, tol = _remus_tolerance(0.0)
+    s = ServiceProcess(tmp_path, "--set", f"sitl.start=[{','.join(map(str, start))}]", "--nav", "dvl-ins",
+                       "--set", "vehicle.preset=remus100", speedup=0)
+    try:
+        f = fly(s.gcs(), mission_items(pts), pts, start, speed, timeout=200.0, name="table-7.1")
+    finally:
+        s.stop()
+    assert not f.faults and f.complete and f.in_order, (f.faults, f.reached, f.texts[-5:])
     assert f.worst_reach <= ACCEPT + tol, f.reach_distance
 
 
