@@ -76,9 +76,8 @@ def test_remus100_flies_in_a_current(tmp_path, name, current):
     with the U-ON disturbances: from rest, every item in order, no fault, no re-acquisition. Its
     look-ahead is delta = 5.64 m (service/vehicle.py), so on a fly-by arc of radius R the vehicle
     cuts inside the path by up to delta^2 / (2 R) (pure pursuit of a point delta ahead on a
-    circle), and the position the ground station reads is up to one GLOBAL_POSITION_INT period
-    (0.2 s) at the ground speed U + c later than the reach: the torpedo's 0.33 m path allowance
-    plus these two."""
+    circle), and crabbing into the current with its body on the line of sight it runs
+    delta c / U downstream of the path: the torpedo's 0.33 m path allowance plus these two."""
     speed, tol = _remus_tolerance(0.3)
     pts = PATTERNS[name]()
     s = _service(tmp_path, current, preset="remus100")
@@ -97,7 +96,7 @@ def _remus_tolerance(current: float) -> float:
 
     remus = load_preset("remus100")
     speed, delta = cruise(remus, {"speed": "auto", "delta": "auto"}, 0.3)
-    return speed, 0.33 + delta ** 2 / (2 * turn_radius(remus, speed, 0.3)) + 0.2 * (speed + current)
+    return speed, 0.33 + delta ** 2 / (2 * turn_radius(remus, speed, 0.3)) + delta * current / speed
 
 
 def test_remus100_on_dead_reckoning_reports_no_item_early(tmp_path):
