@@ -66,7 +66,7 @@ def test_pattern_flies(tmp_path, name, with_home, current):
     assert "holding" not in " ".join(t for t in f.texts if "complete" not in t)
 
 
-REMUS_CASES = [("lawnmower-100x20", (0.0, 0.3, 0.0)),  # across the legs
+REMUS_CASES = [("out-and-back", (0.0, 0.3, 0.0)),  # across the legs, a U-turn loop (the survey matrix: bench)
                ("zigzag-150", (-0.3, 0.0, 0.0))]  # against the mean course
 
 
