@@ -119,16 +119,27 @@ class SampleFeeder:
             self.planner.finish()
 
     def _push_run_out(self) -> bool:
+        """The run-out target along the chord into the last target. Not where the path's arrival
+        heading can differ from that chord (the last target orbits; the one before has a pass
+        radius or an orbit, whose tangent the path leaves along; the chord is shorter than a
+        sample spacing): a point delta ahead off the arrival heading would take a turning circle."""
         if not self.targets or self.targets[-1].orbit_turns > 0:
             return False
         last = self.targets[-1]
-        prev = self.targets[-2].ned if len(self.targets) > 1 else self.shaper.start.ned
+        if len(self.targets) > 1:
+            before = self.targets[-2]
+            if before.pass_radius != 0 or before.orbit_turns > 0:
+                return False
+            prev = before.ned
+        else:
+            prev = self.shaper.start.ned
         dx, dy = last.ned[0] - prev[0], last.ned[1] - prev[1]
         h = math.hypot(dx, dy)
-        if h < 1e-6:
+        if h < max(getattr(self.shaper, "ds", 0.0), 1e-6):
             return False
         k = self.run_out / h
-        end = replace(last, ned=(last.ned[0] + k * dx, last.ned[1] + k * dy, last.ned[2]), key=-1, acceptance=0.0)
+        end = replace(last, ned=(last.ned[0] + k * dx, last.ned[1] + k * dy, last.ned[2]), key=-1, acceptance=0.0,
+                      pass_radius=0.0, through=False)
         self.targets.append(end)
         return True
 

@@ -229,10 +229,20 @@ class Executor:
         """How far the path runs on past the last way-point (planner.feeder): delta, where the vehicle
         would otherwise stop outside the item's acceptance radius (a look-ahead of metres); 0 for
         an orbit or a surfacing at the end, and where delta is inside the radius or a sample spacing."""
-        last, delta = self.legs[-1], self.base_gains.delta
-        if last.terminal or last.orbit_turns > 0 or delta <= max(last.acceptance, self.limits.spacing):
+        last = self.legs[-1]
+        return 0.0 if last.terminal or last.orbit_turns > 0 or not self._long_look_ahead(last) else self.base_gains.delta
+
+    def _long_look_ahead(self, leg: Leg) -> bool:
+        """delta beyond the leg's acceptance radius and a sample spacing (a fin-steered vehicle)."""
+        return self.base_gains.delta > max(leg.acceptance, self.limits.spacing)
+
+    def _trail(self, leg: Leg, s_pass: float) -> float:
+        """How far (in sigma) past a leg's anchor the target is when the vehicle, ~delta behind it,
+        can be inside the radius: (delta - acceptance) / |p_d'| there; 0 for a short look-ahead."""
+        if not self._long_look_ahead(leg):
             return 0.0
-        return delta
+        t = self.path_ref.at(min(s_pass, self.path_ref.sigma_range[1]))[1]
+        return (self.base_gains.delta - leg.acceptance) / max(math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2), 1e-6)
 
     def _ramp_time(self) -> float:
         """Where on the start ramp (1 - u1* exp(-u2* t)) of (5.170) a new plan begins: at the vehicle's
@@ -402,11 +412,10 @@ class Executor:
                 break
             dist = float(np.linalg.norm(np.array(leg.ned) - pos))
             last = k == len(self.legs) - 1
-            # the vehicle trails the target by ~delta: closest approach counts once it can be inside the radius
-            passed = sigma >= s_pass + max(0.0, self.base_gains.delta - leg.acceptance) / self.limits.spacing
             if leg.orbit_turns > 0:
-                reached = passed
+                reached = passed = sigma >= s_pass
             else:
+                passed = sigma >= s_pass + self._trail(leg, s_pass) or (last and d.arrived and sigma >= s_pass)
                 near = sigma >= s_pass - leg.acceptance / self.limits.spacing - 1.0
                 reached = (near and leg.acceptance > 0 and dist <= leg.acceptance) or (
                     passed and (dist > self._closest + 1e-6 or (last and d.arrived)))

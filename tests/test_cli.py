@@ -73,7 +73,8 @@ def test_sitl_demo_ends_with_the_vehicles_reason_when_it_holds(tmp_path):
     """`sitl --demo` stops (exit 1, the vehicle's STATUSTEXT in the log) when the vehicle pauses
     the mission, instead of waiting for a completion that never comes. The case is remus100 in
     a 0.3 m/s cross current with the look-ahead sized for still water (mission.design_current = 0:
-    delta 0.52 m instead of 5.64 m), which faults within the first items (service/vehicle.py)."""
+    delta 0.52 m instead of 5.64 m, and the turn radius 28.2 m instead of 40.5 m), which faults
+    within the first items (service/vehicle.py)."""
     out = subprocess.run([sys.executable, "-m", "auvmission.service.cli", "sitl", "--demo", "--speedup", "0",
                           "--set", "vehicle.preset=remus100", "--set", "sitl.current=[0.0,0.3,0.0]",
                           "--set", "mission.design_current=0",

@@ -90,7 +90,8 @@ def test_remus100_flies_in_a_current(tmp_path, name, current):
     assert f.worst_reach <= ACCEPT + tol, f.reach_distance
 
 
-def _remus_tolerance(current: float) -> float:
+def _remus_tolerance(current: float) -> tuple[float, float]:
+    """(remus100's cruise speed, the reach allowance above its acceptance radius)."""
     from auvmission.service.vehicle import cruise, turn_radius
     from auvmission.vehicle_sim import load_preset
 

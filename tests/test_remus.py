@@ -219,17 +219,16 @@ def test_u_on_disturbances_are_carried_by_the_inertia_ratio():
     assert 0 < r.min() and r.max() < 1
 
 
-def test_remus_flies_a_survey_from_rest_through_its_actuators():
-    """The executor on remus100 as the service runs it (passive roll, limits at the cruise speed,
-    allocation at the vehicle's speed, lag feed-forward): a survey line with a depth step and a
-    corner from rest, every way-point reached, no fault; a re-plan under way starts the speed ramp of (5.170)
-    at the vehicle's own speed."""
-    from mission_patterns import HOME, mission_items
+def _fly_remus(items, tmax: float = 600.0):
+    """The executor on remus100 as the service runs it (passive roll, limits from the actuator
+    models at the vehicle's speed, allocation at its speed, lag feed-forward), from rest at the
+    origin heading north: (executor, events, t)."""
+    from mission_patterns import HOME
 
     from auvmission.service.app import build_gains
+    from auvmission.service.backend import ActuatorCommand
     from auvmission.service.config import load_config
     from auvmission.service.executor import Executor, MissionLimits
-    from auvmission.service.backend import ActuatorCommand
     from auvmission.service.sitl import SitlBackend
     from auvmission.vehicle_sim import Allocation
     from auvmission.vehicle_sim.actuators import LagInverse
@@ -238,14 +237,13 @@ def test_remus_flies_a_survey_from_rest_through_its_actuators():
     gains, _ = build_gains(cfg, REMUS)
     ex = Executor(REMUS.lumped(), gains, cfg["control"]["disturbance_bound"], 7, "bspline",
                   MissionLimits(turn_radius=turn_radius(REMUS, 1.5, 0.3)), 1.5, tau_limits(REMUS, speed=1.5),
-                  roll="passive")
+                  roll="passive", limits_at=lambda u: tau_limits(REMUS, speed=u))
     be = SitlBackend(REMUS, start=(0.0, 0.0, 1.0, 0.0))
     alloc = Allocation.from_params(REMUS)
     lag = LagInverse(alloc.set)
-    pts = [(10.0, 0.0, 3.0), (90.0, 0.0, 5.0), (90.0, 80.0, 5.0)]  # a depth step and a 90 deg corner
-    ex.start(mission_items(pts), HOME, 0.0, be.truth()[0])
+    ex.start(items, HOME, 0.0, be.truth()[0])
     t, h, events = 0.0, 0.02, []
-    while ex.running and t < 600.0:
+    while ex.running and t < tmax:
         eta, nu = be.truth()
         tau, ev = ex.step(t, eta, nu, h)
         events += ev
@@ -253,12 +251,47 @@ def test_remus_flies_a_survey_from_rest_through_its_actuators():
         be.apply(ActuatorCommand(a.tau, lag(a.command, h), a.normalised))
         be.advance(h)
         t += h
-    assert not [e for e in events if type(e).__name__ == "Fault"], events
-    assert [e.seq for e in events if type(e).__name__ == "ItemReached"] == list(range(len(pts))), (t, events[-3:])
+    return ex, events, t
+
+
+def _kinds(events, kind):
+    return [e for e in events if type(e).__name__ == kind]
+
+
+def test_remus_flies_a_survey_from_rest_through_its_actuators():
+    """The executor on remus100 as the service runs it: a survey line with a depth step and a
+    corner from rest, every way-point reached, no fault; the last one passed over (the run-out
+    takes the path delta = 5.64 m beyond it), not stopped at delta short; a re-plan under way
+    starts the speed ramp of (5.170) at the vehicle's own speed."""
+    from mission_patterns import mission_items
+
+    pts = [(10.0, 0.0, 3.0), (90.0, 0.0, 5.0), (90.0, 80.0, 5.0)]  # a depth step and a 90 deg corner
+    ex, events, t = _fly_remus(mission_items(pts))
+    assert not _kinds(events, "Fault"), events
+    reached = _kinds(events, "ItemReached")
+    assert [e.seq for e in reached] == list(range(len(pts))), (t, events[-3:])
+    assert reached[-1].distance <= 2.0 and _kinds(events, "Completed")
     ex._u = 1.5  # under way at the held speed: the ramp is over, the target starts at full speed
-    assert math.exp(-gains.speed.u2 * ex._ramp_time()) < 1e-12
+    assert math.exp(-ex.base_gains.speed.u2 * ex._ramp_time()) < 1e-12
     ex._u = 0.0
     assert ex._ramp_time() == 0.0
+
+
+@pytest.mark.parametrize("end", ["land", "loiter-turns"])
+def test_remus_mission_ending_in_a_surfacing_or_an_orbit_completes(end):
+    """No run-out after a surfacing (NAV_LAND) or an orbit (NAV_LOITER_TURNS): the path ends there,
+    the vehicle arrives delta behind the target and the last item is still reported and the
+    mission completes (closest-approach arming must not wait for a target beyond the path's end)."""
+    from pymavlink.dialects.v20 import common as mav
+    from test_flightplan import do, wp
+
+    last = (do(2, mav.MAV_CMD_NAV_LAND) if end == "land"
+            else wp(2, 110.0, 0.0, 3.0, cmd=mav.MAV_CMD_NAV_LOITER_TURNS, p1=0.25, p3=45.0))
+    items = [wp(0, 10.0, 0.0, 3.0), wp(1, 60.0, 0.0, 3.0), last]
+    ex, events, t = _fly_remus(items, tmax=900.0)
+    assert not _kinds(events, "Fault"), events
+    assert [e.seq for e in _kinds(events, "ItemReached")] == [0, 1, 2], (t, events[-3:])
+    assert _kinds(events, "Completed") and not ex.running
 
 
 def test_fin_limits_follow_a_speed_change():

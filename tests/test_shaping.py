@@ -392,12 +392,18 @@ def test_run_out_continues_level_past_the_last_way_point(run_out):
     assert not f.extend([Target((90.0, 0.0, 5.0), 2)])
 
 
-def test_no_run_out_after_a_vertical_last_leg_or_an_orbit():
+def test_no_run_out_after_a_vertical_last_leg_an_orbit_or_a_tangent():
     """A last leg straight down has no horizontal direction to run out along, an orbit no end
-    to stop short of: the path ends at the last target as without a run-out."""
+    to stop short of, a leg leaving a pass-radius circle no chord to run out on: the path ends at
+    the last target as without a run-out."""
     down = _fed_to_the_end([Target((20.0, 0.0, 3.0), 0), Target((20.0, 0.0, 9.0), 1)], 6.0)
     plain = _fed_to_the_end([Target((20.0, 0.0, 3.0), 0), Target((20.0, 0.0, 9.0), 1)], 0.0)
     assert down.path.sigma_range == plain.path.sigma_range
     orbit = [Target((20.0, 0.0, 3.0), 0), Target((40.0, 0.0, 3.0), 1, orbit_turns=1.0, orbit_radius=12.0)]
     a, b = _fed_to_the_end(orbit, 6.0), _fed_to_the_end(orbit, 0.0)
+    assert a.path.sigma_range == b.path.sigma_range
+    # a pass radius before the last target: the path arrives along a tangent, not the chord, and a
+    # point delta ahead on the chord would take a turning circle (81 m wide on remus100)
+    tangent = [Target((20.0, 0.0, 3.0), 0, pass_radius=5.0), Target((40.0, 10.0, 3.0), 1)]
+    a, b = _fed_to_the_end(tangent, 6.0), _fed_to_the_end(tangent, 0.0)
     assert a.path.sigma_range == b.path.sigma_range
