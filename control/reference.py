@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["SpiralPath", "PlannedPath", "SpeedProfile"]
+__all__ = ["SpiralPath", "PlannedPath", "SpeedProfile", "ShiftedReference"]
 
 
 class SpiralPath:
@@ -50,6 +50,34 @@ class PlannedPath:
     def at(self, sigma: float):
         d = self.path.at(sigma).tolist()
         return tuple(d[0]), tuple(d[1]), tuple(d[2])
+
+
+class ShiftedReference:
+    """``base`` translated by ``shift`` (a 3-vector the owner may move slowly between control
+    steps; p_d' and p_d'' are the base's). The executor's current lead (service/executor.py)."""
+
+    def __init__(self, base):
+        self.base = base
+        self.shift = (0.0, 0.0, 0.0)
+
+    @property
+    def sigma_range(self):
+        return self.base.sigma_range
+
+    @property
+    def final(self):
+        return self.base.final
+
+    @property
+    def end_point(self):
+        b = self.base
+        e = b.end_point if hasattr(b, "end_point") else b.at(b.sigma_range[1])[0]
+        return tuple(e[k] + self.shift[k] for k in range(3))
+
+    def at(self, sigma: float):
+        p, t, a = self.base.at(sigma)
+        o = self.shift
+        return (p[0] + o[0], p[1] + o[1], p[2] + o[2]), t, a
 
 
 @dataclass(frozen=True)

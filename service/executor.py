@@ -48,6 +48,7 @@ import numpy as np
 from ..control import BacksteppingController, PlannedPath, UnderactuatedGains
 from ..control.backstepping import AdaptiveState
 from ..control.estimator import EstimatorConfig, OffsetReference, shift_sigma
+from ..control.reference import ShiftedReference
 from ..control.gains import holding
 from ..planner.feeder import SampleFeeder
 from ..planner.shaping import MissionShaper, Pose, ShapeLimits, ShapingError, Target
@@ -59,6 +60,8 @@ __all__ = ["Executor", "ExecutionError", "ItemReached", "Completed", "Fault", "R
 
 START_AHEAD = 2.0  # m: a new plan starts this far ahead of the vehicle (and beyond delta: module docstring)
 SPEED_STEP = 0.05  # m/s: the law's speed-dependent tau limits are taken in these steps
+LEAD_TAU = 10.0  # s: time constant of the current lead (``_update_lead``)
+LEAD_SPEED = 0.8  # x the held speed: below it the lead is held (starts, the fins barely bite)
 LEVEL_PITCH = math.radians(30.0)
 LEVEL_TIMEOUT = 20.0  # s
 
@@ -214,6 +217,10 @@ class Executor:
             raise ExecutionError(f"cannot plan the mission: {e}") from e
         self.path_ref = PlannedPath(self.feeder.path)
         self.ref = self.path_ref if self.offsets is None else OffsetReference(self.path_ref, self.offsets)
+        self._offset_ref = self.ref if self.offsets is not None else None
+        self.lead = None
+        if self.base_gains.delta > max(self.limits.acceptance, self.limits.spacing):
+            self.ref = self.lead = ShiftedReference(self.ref)
         self.ctrl = BacksteppingController(holding(self.base_gains, self.speed), self.lumped, self.bound,
                                            self.tau_limits, self.roll)
         fresh = self.ctrl.initial_state(0.0, 0.0)  # estimates start at the nominal values
@@ -389,8 +396,41 @@ class Executor:
             lim = self._limits_cache[k] = self.limits_at(k * SPEED_STEP)
         return lim
 
+    def _update_lead(self, nu, h: float) -> None:
+        """The current lead of a long look-ahead. The law points the body at the target, so a vehicle
+        whose ground velocity has a sway part v_c the hull does not make itself (crabbing into a
+        cross current) sits delta v_c / U beside the path once its velocity is along it. The target
+        is moved the other way, across the path at the target, by that amount (at most delta / 2),
+        low-passed with LEAD_TAU and held while the vehicle is below LEAD_SPEED x the held speed;
+        then the vehicle itself runs on the path. v_c is the sway minus the steady-turn slip."""
+        u = float(nu[0])
+        if u < LEAD_SPEED * self.speed:
+            return
+        delta = self.base_gains.delta
+        lo, hi = self.path_ref.sigma_range
+        _, (tx, ty, _), _ = self.path_ref.at(min(max(self.state.sigma, lo), hi))
+        hxy = math.hypot(tx, ty)
+        goal = (0.0, 0.0, 0.0)
+        if hxy > 1e-9:
+            v = float(nu[1]) - self._slip(u, float(nu[5]))
+            o = -min(max(delta * v / self.speed, -0.5 * delta), 0.5 * delta)
+            goal = (-o * ty / hxy, o * tx / hxy, 0.0)  # o along the path's starboard normal
+        k = min(1.0, h / LEAD_TAU)
+        self.lead.shift = tuple(a + k * (g - a) for a, g in zip(self.lead.shift, goal))
+
+    def _slip(self, u: float, r: float) -> float:
+        """Water-relative sway of a steady turn at (u, r), from the sway balance of (3.49):
+        m1 u r + d2 v + d_v |v| v = 0 (service/vehicle.py uses the same balance for R_min)."""
+        L = self.lumped
+        f = L["m1"] * u * r
+        a, b = L["d_v"], L["d2"]
+        mag = (-b + math.sqrt(b * b + 4.0 * a * abs(f))) / (2.0 * a) if a > 0 else abs(f) / b
+        return -math.copysign(mag, f)
+
     def _step(self, t: float, eta, nu, h: float):
         events = []
+        if self.lead is not None:
+            self._update_lead(nu, h)
         tau, self.state, d = self.ctrl.step(t - self.t0, eta, nu, self.state, self.ref, h)
         self.last = d
         if d.fault:
@@ -443,8 +483,8 @@ class Executor:
             return
         if shift is not None:
             self.state = replace(self.state, sigma=shift_sigma(self.ref, self.state.sigma, shift))
-        if jump is not None and isinstance(self.ref, OffsetReference):
-            self.state = replace(self.state, sigma=self.ref.absorb(self.state.sigma, jump))
+        if jump is not None and self._offset_ref is not None:
+            self.state = replace(self.state, sigma=self._offset_ref.absorb(self.state.sigma, jump))
 
     def _on_fault(self, t, eta, tau, reason: str, events):
         eta = np.asarray(eta, float)
