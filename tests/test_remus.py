@@ -17,7 +17,7 @@ from auvmission.control import BacksteppingController, UnderactuatedGains
 from auvmission.control.gains import gains_for_rate
 from auvmission.control.sampled import check
 from auvmission.service.tools.scenarios import SCENARIOS, run
-from auvmission.service.vehicle import cruise, roll_mode, tau_limits, turn_radius
+from auvmission.service.vehicle import cruise, roll_mode, rudder_radius, tau_limits, turn_radius
 from auvmission.vehicle_sim import load_preset
 from auvmission.vehicle_sim import model
 
@@ -219,10 +219,10 @@ def test_u_on_disturbances_are_carried_by_the_inertia_ratio():
     assert 0 < r.min() and r.max() < 1
 
 
-def _fly_remus(items, tmax: float = 600.0):
+def _fly_remus(items, tmax: float = 600.0, current=(0.0, 0.0, 0.0), watch=None):
     """The executor on remus100 as the service runs it (passive roll, limits from the actuator
     models at the vehicle's speed, allocation at its speed, lag feed-forward), from rest at the
-    origin heading north: (executor, events, t)."""
+    origin heading north, ``watch(t, eta, executor)`` called every step: (executor, events, t)."""
     from mission_patterns import HOME
 
     from auvmission.service.app import build_gains
@@ -238,7 +238,7 @@ def _fly_remus(items, tmax: float = 600.0):
     ex = Executor(REMUS.lumped(), gains, cfg["control"]["disturbance_bound"], 7, "bspline",
                   MissionLimits(turn_radius=turn_radius(REMUS, 1.5, 0.3)), 1.5, tau_limits(REMUS, speed=1.5),
                   roll="passive", limits_at=lambda u: tau_limits(REMUS, speed=u))
-    be = SitlBackend(REMUS, start=(0.0, 0.0, 1.0, 0.0))
+    be = SitlBackend(REMUS, start=(0.0, 0.0, 1.0, 0.0), current=current)
     alloc = Allocation.from_params(REMUS)
     lag = LagInverse(alloc.set)
     ex.start(items, HOME, 0.0, be.truth()[0])
@@ -251,7 +251,31 @@ def _fly_remus(items, tmax: float = 600.0):
         be.apply(ActuatorCommand(a.tau, lag(a.command, h), a.normalised))
         be.advance(h)
         t += h
+        if watch is not None:
+            watch(t, be.truth()[0], ex)
     return ex, events, t
+
+
+def test_current_lead_puts_the_vehicle_on_the_path_in_a_cross_current():
+    """A 200 m survey line in a 0.3 m/s cross current, measured on its second half. Crabbing with its body on the line of sight
+    the vehicle would run delta c / U = 1.13 m downstream of the path (1.09 m measured without the
+    lead); the executor's lead moves the target upstream by that amount (service/executor.py), so
+    on the line the vehicle stays within a fifth of it."""
+    from mission_patterns import mission_items
+
+    ys, shifts = [], []
+
+    def watch(t, eta, ex):
+        if 110.0 < eta[0] < 200.0 and abs(eta[5]) < math.pi / 2:  # settled on the line, heading along it
+            ys.append(eta[1])
+            shifts.append(ex.lead.shift[1])
+
+    delta = 0.3 * rudder_radius(REMUS, 1.5) / 1.5
+    ex, events, t = _fly_remus(mission_items([(10.0, 0.0, 2.0), (210.0, 0.0, 2.0)]), 400.0, (0.0, 0.3, 0.0), watch)
+    assert not _kinds(events, "Fault") and _kinds(events, "Completed"), events
+    offset = delta * 0.3 / 1.5
+    assert abs(np.mean(ys)) <= 0.2 * offset and np.max(np.abs(ys)) <= 0.4 * offset, (np.mean(ys), np.max(ys))
+    assert np.mean(shifts) == pytest.approx(-offset, rel=0.2)  # upstream (west) by delta c / U
 
 
 def _kinds(events, kind):
