@@ -8,7 +8,8 @@ the path variable advances (``planner.feeder``). The path starts 2 m ahead of
 the vehicle along its heading (the dissertation's initial condition: the
 virtual target d_e = 2 m ahead, gamma = 0), delta + 1 m for a longer look-ahead
 (d_e(t0) > delta, below (6.36)); with a look-ahead beyond the last item's
-acceptance radius it runs on delta past the last way-point (``_run_out``).
+acceptance radius it runs on delta past the last way-point (``_run_out``) and
+leads the target upstream of a cross current (``_update_lead``).
 
 Speed: the configured speed and DO_CHANGE_SPEED are the surge speed the vehicle
 *holds*. The speed profile (5.170) scales u0* by exp(-u3* d_e) and the law holds
@@ -219,7 +220,7 @@ class Executor:
         self.ref = self.path_ref if self.offsets is None else OffsetReference(self.path_ref, self.offsets)
         self._offset_ref = self.ref if self.offsets is not None else None
         self.lead = None
-        if self.base_gains.delta > max(self.limits.acceptance, self.limits.spacing):
+        if self._long_look_ahead(self.limits.acceptance):
             self.ref = self.lead = ShiftedReference(self.ref)
         self.ctrl = BacksteppingController(holding(self.base_gains, self.speed), self.lumped, self.bound,
                                            self.tau_limits, self.roll)
@@ -237,16 +238,17 @@ class Executor:
         would otherwise stop outside the item's acceptance radius (a look-ahead of metres); 0 for
         an orbit or a surfacing at the end, and where delta is inside the radius or a sample spacing."""
         last = self.legs[-1]
-        return 0.0 if last.terminal or last.orbit_turns > 0 or not self._long_look_ahead(last) else self.base_gains.delta
+        return (0.0 if last.terminal or last.orbit_turns > 0 or not self._long_look_ahead(last.acceptance)
+                else self.base_gains.delta)
 
-    def _long_look_ahead(self, leg: Leg) -> bool:
-        """delta beyond the leg's acceptance radius and a sample spacing (a fin-steered vehicle)."""
-        return self.base_gains.delta > max(leg.acceptance, self.limits.spacing)
+    def _long_look_ahead(self, acceptance: float) -> bool:
+        """delta beyond an acceptance radius and a sample spacing (a fin-steered vehicle)."""
+        return self.base_gains.delta > max(acceptance, self.limits.spacing)
 
     def _trail(self, leg: Leg, s_pass: float) -> float:
         """How far (in sigma) past a leg's anchor the target is when the vehicle, ~delta behind it,
         can be inside the radius: (delta - acceptance) / |p_d'| there; 0 for a short look-ahead."""
-        if not self._long_look_ahead(leg):
+        if not self._long_look_ahead(leg.acceptance):
             return 0.0
         t = self.path_ref.at(min(s_pass, self.path_ref.sigma_range[1]))[1]
         return (self.base_gains.delta - leg.acceptance) / max(math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2), 1e-6)
