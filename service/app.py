@@ -94,6 +94,9 @@ class Service:
         if speed > self.max_speed:
             raise GainError(f"control.speed {speed:g} m/s is above what {params.name} can hold "
                             f"({self.max_speed:.2f} m/s at 80 % of its thrust)")
+        if ms["design_current"] >= speed:
+            raise GainError(f"mission.design_current {ms['design_current']:g} m/s is not below the held speed "
+                            f"{speed:g} m/s of {params.name}: it could not make way against that current")
         r_min = turn_radius(params, speed, ms["design_current"]) if ms["turn_radius"] == "auto" else ms["turn_radius"]
         self.limits = MissionLimits(turn_radius=r_min, max_climb_deg=ms["max_climb_deg"], spacing=ms["spacing"],
                                     acceptance=ms["acceptance_radius"], max_first_distance=ms["max_first_distance"],

@@ -352,6 +352,13 @@ def test_bad_configuration_is_refused_with_the_key(tmp_path, capsys):
     preset.write_text((_PRESETS / "remus100.toml").read_text().replace("cruise_speed = 1.5", 'cruise_speed = "x"'))
     assert main(["sitl", "--set", f"vehicle.preset='{preset}'"]) == 2
     assert "vehicle.cruise_speed" in capsys.readouterr().err
+    # a design current the vehicle cannot make way against (it sizes the turn radius and, on a
+    # fin-steered preset, the look-ahead: 92 m on remus100 for 4.9 m/s, a mission never flown)
+    for preset, cur in (("remus100", "1.5"), ("torpedo-2.3m", "0.7")):
+        assert main(["sitl", "--set", f"vehicle.preset={preset}", "--set", f"mission.design_current={cur}",
+                     "--store", str(tmp_path / "s.json")]) == 2
+        assert "mission.design_current" in capsys.readouterr().err
+    assert not (tmp_path / "s.json").exists()
 
 
 def test_inadmissible_rate_and_gains_are_refused(tmp_path, capsys):
