@@ -121,6 +121,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from .kinematics import rotation, wrap
+from .reference import DerivedReference
 
 __all__ = ["EstimatorConfig", "StateEstimator", "KINDS", "shift_sigma", "OffsetReference"]
 
@@ -180,7 +181,7 @@ def shift_sigma(ref, sigma: float, delta) -> float:
     return sigma
 
 
-class OffsetReference:
+class OffsetReference(DerivedReference):
     """A reference path plus offsets that blend out along sigma (C2, quintic smoothstep).
 
     Delegates to ``base`` (``at``, ``sigma_range``, ``final``, ``end_point``); the offsets
@@ -188,22 +189,13 @@ class OffsetReference:
     """
 
     def __init__(self, base, config: EstimatorConfig = EstimatorConfig()):
-        self.base = base
+        super().__init__(base)
         self.config = config
         self.blends: list = []  # (sigma0, length in sigma, (ox, oy, oz))
 
     @property
-    def sigma_range(self):
-        return self.base.sigma_range
-
-    @property
-    def final(self):
-        return self.base.final
-
-    @property
     def end_point(self):
-        b = self.base
-        return b.end_point if hasattr(b, "end_point") else b.at(b.sigma_range[1])[0]
+        return self.base_end
 
     def offset(self, sigma: float):
         ox = oy = oz = dx = dy = dz = ax = ay = az = 0.0

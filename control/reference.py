@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["SpiralPath", "PlannedPath", "SpeedProfile", "ShiftedReference"]
+__all__ = ["SpiralPath", "PlannedPath", "SpeedProfile", "DerivedReference", "ShiftedReference"]
 
 
 class SpiralPath:
@@ -52,13 +52,12 @@ class PlannedPath:
         return tuple(d[0]), tuple(d[1]), tuple(d[2])
 
 
-class ShiftedReference:
-    """``base`` translated by ``shift`` (a 3-vector the owner may move slowly between control
-    steps; p_d' and p_d'' are the base's). The executor's current lead (service/executor.py)."""
+class DerivedReference:
+    """A reference made from ``base`` (delegates ``sigma_range``, ``final``; ``base_end`` is the
+    base's end point); subclasses change ``at``."""
 
     def __init__(self, base):
         self.base = base
-        self.shift = (0.0, 0.0, 0.0)
 
     @property
     def sigma_range(self):
@@ -69,9 +68,22 @@ class ShiftedReference:
         return self.base.final
 
     @property
-    def end_point(self):
+    def base_end(self):
         b = self.base
-        e = b.end_point if hasattr(b, "end_point") else b.at(b.sigma_range[1])[0]
+        return b.end_point if hasattr(b, "end_point") else b.at(b.sigma_range[1])[0]
+
+
+class ShiftedReference(DerivedReference):
+    """``base`` translated by ``shift`` (a 3-vector the owner may move slowly between control
+    steps; p_d' and p_d'' are the base's). The executor's current lead (service/executor.py)."""
+
+    def __init__(self, base):
+        super().__init__(base)
+        self.shift = (0.0, 0.0, 0.0)
+
+    @property
+    def end_point(self):
+        e = self.base_end
         return tuple(e[k] + self.shift[k] for k in range(3))
 
     def at(self, sigma: float):

@@ -457,7 +457,7 @@ class Executor:
             if leg.orbit_turns > 0:
                 reached = passed = sigma >= s_pass
             else:
-                passed = sigma >= s_pass + self._trail(leg, s_pass) or (last and d.arrived and sigma >= s_pass)
+                passed = sigma >= s_pass and (sigma >= s_pass + self._trail(leg, s_pass) or (last and d.arrived))
                 near = sigma >= s_pass - leg.acceptance / self.limits.spacing - 1.0
                 reached = (near and leg.acceptance > 0 and dist <= leg.acceptance) or (
                     passed and (dist > self._closest + 1e-6 or (last and d.arrived)))
