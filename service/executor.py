@@ -453,14 +453,14 @@ class Executor:
             if s_pass is None:
                 break
             dist = float(np.linalg.norm(np.array(leg.ned) - pos))
-            last = k == len(self.legs) - 1
             if leg.orbit_turns > 0:
                 reached = passed = sigma >= s_pass
             else:
-                passed = sigma >= s_pass and (sigma >= s_pass + self._trail(leg, s_pass) or (last and d.arrived))
+                # arrived at the path's end the vehicle comes no closer: every leg the target passed is flown
+                passed = sigma >= s_pass and (sigma >= s_pass + self._trail(leg, s_pass) or d.arrived)
                 near = sigma >= s_pass - leg.acceptance / self.limits.spacing - 1.0
                 reached = (near and leg.acceptance > 0 and dist <= leg.acceptance) or (
-                    passed and (dist > self._closest + 1e-6 or (last and d.arrived)))
+                    passed and (dist > self._closest + 1e-6 or d.arrived))
             if not reached:
                 self._closest = min(self._closest, dist) if passed else math.inf
                 break

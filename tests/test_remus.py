@@ -256,6 +256,19 @@ def _fly_remus(items, tmax: float = 600.0, current=(0.0, 0.0, 0.0), watch=None):
     return ex, events, t
 
 
+def test_items_left_at_a_path_end_without_run_out_are_reported_on_arrival():
+    """Two way-points behind the vehicle 0.5 m apart (too short a chord for a run-out): the path
+    ends on the second, the vehicle arrives delta = 5.64 m behind its target, and both items are
+    reported (at the distances where it came to rest) and the mission completes, instead of the
+    first waiting for a closest approach that never comes."""
+    from test_flightplan import wp
+
+    ex, events, t = _fly_remus([wp(0, -5.0, 0.0, 2.0), wp(1, -5.5, 0.2, 2.0)], tmax=900.0)
+    reached = _kinds(events, "ItemReached")
+    assert [e.seq for e in reached] == [0, 1] and _kinds(events, "Completed") and not ex.running, events[-3:]
+    assert all(e.distance <= ex.base_gains.delta + 0.5 for e in reached)
+
+
 def test_current_lead_puts_the_vehicle_on_the_path_in_a_cross_current():
     """A 200 m survey line in a 0.3 m/s cross current, measured on its second half. Crabbing with its body on the line of sight
     the vehicle would run delta c / U = 1.13 m downstream of the path (1.09 m measured without the
